@@ -264,9 +264,9 @@ class Session:
         view = None
         events: list[ModeEvent] = []
         problem = ""
-        sources = dict(self.sources)
+        sources = self.sources
         if self.keyboard and self._kb is not None:
-            sources["keyboard"] = self._kb[0]
+            sources = {**sources, "keyboard": self._kb[0]}
         for role, src in sources.items():
             if type(src).observe is not InputSource.observe:  # a simulated operator
                 if view is None:

@@ -30,12 +30,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from console.kinematics.linalg import all_finite, spd_solve, sym_eigvals
+from console.kinematics.linalg import all_finite, is_positive_definite, spd_solve, sym_eigvals
 
 _PIN_TO_OURS = np.array([3, 4, 5, 0, 1, 2])
 
@@ -52,7 +53,7 @@ def from_pinocchio(jac_pin: np.ndarray) -> np.ndarray:
     Returns:
         The same rows as ``[ω, v]``.
     """
-    return np.asarray(jac_pin)[_PIN_TO_OURS]
+    return np.asarray(jac_pin).take(_PIN_TO_OURS, 0)  # the method: a third of ``[...]``'s cost
 
 
 @dataclass(frozen=True)
@@ -94,18 +95,27 @@ class IKInfo:
     """Diagnostics of one IK step.
 
     Attributes:
-        sigma_min: smallest singular value of ``J``.
-        cond: condition number ``σ_max / σ_min`` (inf when singular).
+        gram: ``JᵀJ`` (``JJᵀ`` when J has more than 6 columns); its eigenvalues are ``σ_i²``.
         damping: the ``λ`` used.
         speed_scale: the joint-speed scale factor applied (1 = none).
         saturated: joints held by the position margins, (n,) bool.
     """
 
-    sigma_min: float
-    cond: float
+    gram: np.ndarray
     damping: float
     speed_scale: float
     saturated: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+
+    @property
+    def sigma_min(self) -> float:
+        """Smallest singular value of ``J`` (computed on demand, off the tick)."""
+        return math.sqrt(max(float(sym_eigvals(self.gram)[0]), 0.0))
+
+    @property
+    def cond(self) -> float:
+        """Condition number ``σ_max / σ_min`` (inf when singular)."""
+        sig2 = sym_eigvals(self.gram)
+        return math.sqrt(sig2[-1] / sig2[0]) if sig2[0] > 1e-24 else math.inf
 
 
 def adaptive_damping(sigma_min: float, sigma_eps: float, lambda_max: float) -> float:
@@ -115,41 +125,50 @@ def adaptive_damping(sigma_min: float, sigma_eps: float, lambda_max: float) -> f
     return lambda_max * float(np.sqrt(1.0 - (sigma_min / sigma_eps) ** 2))
 
 
+@cache
+def _eye(n: int) -> np.ndarray:
+    eye = np.eye(n)
+    eye.flags.writeable = False
+    return eye
+
+
 def _dls(jac: np.ndarray, twist: np.ndarray, x: np.ndarray | None, sigma_eps: float,
-         lambda_max: float) -> tuple[np.ndarray, float, float, float]:
-    """``J⁺_λ V + (I − J⁺_λ J) x`` (``x`` None: no null-space term), then σ_min, cond, λ.
+         lambda_max: float) -> tuple[np.ndarray, float, np.ndarray]:
+    """``J⁺_λ V + (I − J⁺_λ J) x`` (``x`` None: no null-space term), then λ and ``G``.
 
     With ``G = JᵀJ`` (n ≤ 6 columns) the DLS inverse is ``J⁺_λ = (G + λ²I)⁻¹ Jᵀ``, with
     ``G = JJᵀ`` (n > 6) it is ``Jᵀ (G + λ²I)⁻¹``; one Cholesky solve with the two right-hand
-    sides ``[V, J x]`` gives both terms. The eigenvalues of ``G`` are the ``σ_i²``.
-    A rank-deficient ``J`` with no damping (``λ_max = 0``) falls back to the SVD
+    sides ``[V, J x]`` gives both terms. The eigenvalues of ``G`` are the ``σ_i²``; they
+    are computed only when ``σ_min ≤ ε`` is possible: ``σ_min > ε`` exactly when
+    ``G − ε²I`` is positive definite, which a Cholesky factorisation tells at a sixth of
+    the cost. A rank-deficient ``J`` with no damping (``λ_max = 0``) falls back to the SVD
     pseudo-inverse (singular values below 1e-12 dropped).
     """
     wide = jac.shape[1] > jac.shape[0]
-    g = jac @ jac.T if wide else jac.T @ jac
-    sig2 = sym_eigvals(g)
-    smin = math.sqrt(max(float(sig2[0]), 0.0))
-    smax = math.sqrt(max(float(sig2[-1]), 0.0))
-    cond = smax / smin if smin > 1e-12 else math.inf
-    lam = adaptive_damping(smin, sigma_eps, lambda_max)
+    g = jac.dot(jac.T) if wide else jac.T.dot(jac)
+    eye = _eye(g.shape[0])
+    if lambda_max > 0.0 and is_positive_definite(g - (sigma_eps * sigma_eps) * eye):
+        lam, solvable = 0.0, True  # σ_min > ε: no damping
+    else:
+        smin = math.sqrt(max(float(sym_eigvals(g)[0]), 0.0))
+        lam = adaptive_damping(smin, sigma_eps, lambda_max)
+        solvable = smin > 1e-12 or lam > 0.0
     # undamped with full column rank, J⁺J = I: the null-space term vanishes
     null_space = x is not None and (lam > 0.0 or wide)
-    rhs = np.stack((twist, jac @ x), axis=1) if null_space else twist
+    rhs = np.array((twist, jac.dot(x))).T if null_space else twist
     if not wide:
-        rhs = jac.T @ rhs
-    if lam > 0.0:
-        g = g + (lam * lam) * np.eye(g.shape[0])
-    z = spd_solve(g, rhs) if smin > 1e-12 or lam > 0.0 else None
+        rhs = jac.T.dot(rhs)
+    z = spd_solve(g + (lam * lam) * eye if lam > 0.0 else g, rhs) if solvable else None
     if z is None:  # rank-deficient and undamped: the null space is not empty after all
         pinv = np.linalg.pinv(jac, rcond=1e-12)
         qd = pinv @ twist
         if x is not None:
             qd = qd + x - pinv @ (jac @ x)
-        return qd, smin, cond, lam
+        return qd, lam, g
     if not null_space:
-        return (jac.T @ z if wide else z), smin, cond, lam
+        return (jac.T.dot(z) if wide else z), lam, g
     step = z[:, 0] - z[:, 1]
-    return x + (jac.T @ step if wide else step), smin, cond, lam
+    return x + (jac.T.dot(step) if wide else step), lam, g
 
 
 def ik_step(jac: np.ndarray, twist: np.ndarray, q: np.ndarray, dt: float,
@@ -178,7 +197,7 @@ def ik_step(jac: np.ndarray, twist: np.ndarray, q: np.ndarray, dt: float,
     n = q.shape[0]
     x = (params.posture_gain * (params.posture - q)
          if params.posture is not None and params.posture_gain > 0 else None)
-    qd, smin, cond, lam = _dls(jac, twist, x, params.sigma_eps, params.lambda_max)
+    qd, lam, gram = _dls(jac, twist, x, params.sigma_eps, params.lambda_max)
     # joint speed limits: one scale keeps the TCP direction
     bounds = params._bounds
     ratio = max(abs(v) * inv for v, (_, _, inv) in zip(qd.tolist(), bounds, strict=True))
@@ -189,7 +208,7 @@ def ik_step(jac: np.ndarray, twist: np.ndarray, q: np.ndarray, dt: float,
     m = params.margin
     if all(lo <= qi + v * dt <= hi for qi, v, (lo, hi, _) in zip(
             q.tolist(), qd.tolist(), bounds, strict=True)):
-        return qd, IKInfo(smin, cond, lam, scale, saturated)
+        return qd, IKInfo(gram, lam, scale, saturated)
     # position margins: per-joint velocity bounds for this step (never pushing a joint out)
     lo = np.minimum(np.maximum(-params.qd_max, (params.q_min + m - q) / dt), 0.0)
     hi = np.maximum(np.minimum(params.qd_max, (params.q_max - m - q) / dt), 0.0)
@@ -211,7 +230,7 @@ def ik_step(jac: np.ndarray, twist: np.ndarray, q: np.ndarray, dt: float,
         qd = fixed.copy()
         qd[free] = qd_free
     qd = np.clip(qd, lo, hi)
-    return qd, IKInfo(smin, cond, lam, scale, saturated)
+    return qd, IKInfo(gram, lam, scale, saturated)
 
 
 def pose_error(current: np.ndarray, target: np.ndarray) -> np.ndarray:

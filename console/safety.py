@@ -24,7 +24,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from console.interfaces import Option
-from console.kinematics.linalg import all_finite, spd_solve, sym_eigvals
+from console.kinematics.linalg import all_finite, bind_lapack, spd_solve, sym_eigvals
 from console.types import LATCHING, Limits, RobotState, SafetyStatus, Status
 
 SAFETY_OPTIONS = (
@@ -134,10 +134,10 @@ def _clip3(x: list[float], i: int, limit: float) -> None:
         x[i], x[i + 1], x[i + 2] = a * k, b * k, c * k
 
 
-def _cond(jjt: np.ndarray) -> float:
-    """Condition number σ_max / σ_min of a Jacobian J from the eigenvalues of ``jjt = J Jᵀ``."""
-    lam = sym_eigvals(jjt)
-    return math.sqrt(lam[-1] / lam[0]) if lam[0] > 1e-24 else math.inf
+def _cond(sig2: np.ndarray) -> float:
+    """Condition number σ_max / σ_min of a Jacobian J from the eigenvalues ``σ_i²`` of
+    ``J Jᵀ`` (ascending)."""
+    return math.sqrt(sig2[-1] / sig2[0]) if sig2[0] > 1e-24 else math.inf
 
 
 class Governor:
@@ -152,6 +152,7 @@ class Governor:
 
     def __init__(self, config: SafetyConfig, limits: Limits,
                  jacobian_at: Callable[[np.ndarray], np.ndarray | None] | None = None) -> None:
+        bind_lapack()
         self.config = config
         self.limits = limits
         self.jacobian_at = jacobian_at
@@ -163,9 +164,11 @@ class Governor:
         self._joint_bounds = tuple(zip((limits.q_min + margin).tolist(),
                                        (limits.q_max - margin).tolist(), inv_qd.tolist(),
                                        strict=True))
+        self._inv_qd_max = max(inv_qd.tolist(), default=0.0)  # 1 / the slowest joint's limit
         self._box = None if limits.workspace_min.size != 3 else tuple(
             zip(limits.workspace_min.tolist(), limits.workspace_max.tolist(), strict=True))
         self.latched: set[Status] = set()
+        self._latched_frozen: frozenset[Status] = frozenset()  # the same, for the status
         self.reasons: dict[Status, str] = {}
         self.previous = [0.0] * 6
         self._hold_after_recover = False
@@ -174,11 +177,13 @@ class Governor:
         """Latch a stop (ESTOP, FORCE_STOP or PLUGIN_FAULT)."""
         assert code in LATCHING, code
         self.latched.add(code)
+        self._latched_frozen = frozenset(self.latched)
         self.reasons.setdefault(code, reason or _MESSAGES[code])
 
     def recover(self) -> None:
         """Operator recover: clear latches; hold still until the command comes to rest."""
         self.latched.clear()
+        self._latched_frozen = frozenset()
         self.reasons.clear()
         self._hold_after_recover = True
 
@@ -234,7 +239,7 @@ class Governor:
             message = self.reasons.get(code, _MESSAGES[code])
         elif not message:
             message = _MESSAGES[code]
-        return out, SafetyStatus(code, frozenset(active), frozenset(self.latched), message)
+        return out, SafetyStatus(code, frozenset(active), self._latched_frozen, message)
 
     def _shape(self, twist: np.ndarray, state: RobotState, force: list[float],
                active: set[Status]) -> list[float]:
@@ -251,18 +256,19 @@ class Governor:
             active.add(Status.FORCE_GATED)
         jac = state.jacobian
         if jac is not None and jac.size:
-            jjt = jac @ jac.T  # shared by the condition number and J⁺ (J is 6 × n)
-            tw = self._singularity(tw, jac, jjt, state.q, active)
-            tw = self._joints(tw, jac, jjt, state.q, active)
+            jjt = jac.dot(jac.T)  # shared by the condition number and J⁺ (J is 6 × n)
+            sig2 = sym_eigvals(jjt)  # σ_i² of J, ascending
+            tw = self._singularity(tw, jac, jjt, sig2, state.q, active)
+            tw = self._joints(tw, jac, jjt, sig2, state.q, active)
         tw = self._workspace(tw, state.eef[:3, 3].tolist(), active)
         _clip3(tw, 0, c.max_angular_speed)
         _clip3(tw, 3, c.max_linear_speed)
         return tw
 
-    def _singularity(self, tw: list[float], jac: np.ndarray, jjt: np.ndarray, q: np.ndarray,
-                     active: set[Status]) -> list[float]:
+    def _singularity(self, tw: list[float], jac: np.ndarray, jjt: np.ndarray,
+                     sig2: np.ndarray, q: np.ndarray, active: set[Status]) -> list[float]:
         c = self.config
-        cond = _cond(jjt)
+        cond = _cond(sig2)
         if cond <= c.cond_decel:
             return tw
         v = np.array(tw)
@@ -273,7 +279,7 @@ class Governor:
             qd = jac.T @ spd_solve(jjt + _DAMP6, v)
             speed = float(np.abs(qd).max())
             probe = self.jacobian_at(q + qd * (1e-4 / speed)) if speed > 1e-12 else None
-            moving_toward = probe is not None and _cond(probe @ probe.T) > cond
+            moving_toward = probe is not None and _cond(sym_eigvals(probe @ probe.T)) > cond
         else:  # no way to probe: any motion along the vanishing direction counts as toward
             vanishing = np.linalg.svd(jac)[0][:, -1]
             moving_toward = abs(float(v @ vanishing)) > 1e-12
@@ -286,16 +292,25 @@ class Governor:
         k = 1.0 - (cond - c.cond_decel) / (c.cond_halt - c.cond_decel)
         return [x * k for x in tw]
 
-    def _joints(self, tw: list[float], jac: np.ndarray, jjt: np.ndarray, q: np.ndarray,
-                active: set[Status]) -> list[float]:
+    def _joints(self, tw: list[float], jac: np.ndarray, jjt: np.ndarray, sig2: np.ndarray,
+                q: np.ndarray, active: set[Status]) -> list[float]:
         """No joint velocity toward a limit within the margin; joint speeds within limits."""
-        if len(self._joint_bounds) != q.size:
+        bounds = self._joint_bounds
+        if len(bounds) != q.size:
             return tw
+        q_list = q.tolist()
+        # |q̇_i| ≤ ‖q̇‖ ≤ ‖V‖ / σ_min (the damped J⁺ below maps no further), so with every
+        # joint outside its margin band and that bound within the slowest joint's limit,
+        # neither check can act: skip the solve (exact, not an approximation)
+        if sig2[0] > 1e-24 and all(lo < qi < hi for qi, (lo, hi, _) in zip(
+                q_list, bounds, strict=True)):
+            speed = math.sqrt(sum(x * x for x in tw) / sig2[0])
+            if speed * self._inv_qd_max <= 1.0:
+                return tw
         qd = (jac.T @ spd_solve(jjt + _DAMP6, np.array(tw))).tolist()
         blocked = False
         over = 0.0
-        for i, (qi, (lo, hi, inv)) in enumerate(zip(q.tolist(), self._joint_bounds,
-                                                    strict=True)):
+        for i, (qi, (lo, hi, inv)) in enumerate(zip(q_list, bounds, strict=True)):
             v = qd[i]
             if (v < 0.0 and qi <= lo) or (v > 0.0 and qi >= hi):
                 qd[i] = 0.0

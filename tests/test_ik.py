@@ -12,6 +12,7 @@ from teleop_mujoco.backend import ARM_JOINTS, SCENE, TCP_SITE, KinematicBackend,
 from console import Command, TaskSetup  # noqa: E402
 from console.ik import (  # noqa: E402
     ArmKinematics,
+    IKInfo,
     IKParams,
     _dls,
     adaptive_damping,
@@ -91,9 +92,12 @@ def test_dls_step_equals_the_svd_formula(n):
         lam = adaptive_damping(smin, eps, lam_max)
         pinv = v[:, :r] @ np.diag(sig / (sig**2 + lam**2)) @ u[:, :r].T
         expected = pinv @ tw + (np.eye(n) - pinv @ jac) @ x
-        qd, got_smin, _, got_lam = _dls(jac, tw, x, eps, lam_max)
+        qd, got_lam, gram = _dls(jac, tw, x, eps, lam_max)
         np.testing.assert_allclose(qd, expected, atol=1e-9 * max(1.0, np.abs(expected).max()))
-        assert got_smin == pytest.approx(smin, abs=1e-7)
+        info = IKInfo(gram, got_lam, 1.0)
+        assert info.sigma_min == pytest.approx(smin, abs=1e-7)
+        if smin > 1e-9:  # the singular ones: huge or inf
+            assert info.cond == pytest.approx(sig[0] / smin, rel=1e-6)
         assert got_lam == pytest.approx(lam, abs=1e-6)
 
 
@@ -233,7 +237,8 @@ def test_undamped_dls_on_a_singular_jacobian_is_the_pseudo_inverse():
     jac = rng.normal(size=(6, 6))
     jac[:, 5] = jac[:, 4]  # rank 5
     tw, x = rng.normal(size=6), rng.normal(size=6)
-    qd, smin, cond, lam = _dls(jac, tw, x, 0.04, 0.0)
+    qd, lam, gram = _dls(jac, tw, x, 0.04, 0.0)
     pinv = np.linalg.pinv(jac, rcond=1e-12)
     np.testing.assert_allclose(qd, pinv @ tw + (np.eye(6) - pinv @ jac) @ x, atol=1e-9)
-    assert lam == 0.0 and smin < 1e-6 and cond > 1e6
+    info = IKInfo(gram, lam, 1.0)
+    assert lam == 0.0 and info.sigma_min < 1e-6 and info.cond > 1e6

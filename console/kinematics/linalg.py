@@ -16,21 +16,30 @@ import numpy as np
 
 _add = np.add.reduce
 _dposv: Any = None
+_dpotrf: Any = None
 _dsyev: Any = None
 
 
-def _bind_lapack() -> None:
-    """Import SciPy's LAPACK on first use (≈ 0.25 s: kept off the start-up of the CLI and
-    the console, which import the safety options but do not solve anything)."""
-    global _dposv, _dsyev
-    from scipy.linalg.lapack import dposv, dsyev
+def bind_lapack() -> None:
+    """Import SciPy's LAPACK (≈ 0.25 s). Not at import time: the CLI and the console import
+    the safety options but solve nothing; whoever will solve in a tick calls this first
+    (the governor does, when built), so the import never lands in a tick."""
+    global _dposv, _dpotrf, _dsyev
+    if _dsyev is None:
+        from scipy.linalg.lapack import dposv, dpotrf, dsyev
 
-    _dposv, _dsyev = dposv, dsyev
+        _dposv, _dpotrf, _dsyev = dposv, dpotrf, dsyev
 
 
 def all_finite(x: np.ndarray) -> bool:
-    """Every entry of ``x`` finite (a sum that overflows to inf counts as not finite)."""
-    return math.isfinite(float(_add(x, None)))
+    """Every entry of ``x`` finite (a sum that overflows to inf counts as not finite).
+
+    Up to 64 entries the sum runs over Python floats: half the cost of a NumPy reduction.
+    """
+    if x.size <= 64:
+        return math.isfinite(sum(x.ravel().tolist()))
+    with np.errstate(invalid="ignore", over="ignore"):  # inf − inf: the answer, not a fault
+        return math.isfinite(float(_add(x, None)))
 
 
 def sym_eigvals(a: np.ndarray) -> np.ndarray:
@@ -40,7 +49,7 @@ def sym_eigvals(a: np.ndarray) -> np.ndarray:
         np.linalg.LinAlgError: LAPACK did not converge (a non-finite matrix).
     """
     if _dsyev is None:
-        _bind_lapack()
+        bind_lapack()
     w, _, info = _dsyev(a, compute_v=0)
     if info:
         raise np.linalg.LinAlgError(f"dsyev failed (info {info})")
@@ -51,6 +60,14 @@ def spd_solve(a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
     """``a⁻¹ b`` for a symmetric positive definite ``a`` (Cholesky), or None when ``a`` is
     not positive definite. ``b`` is (n,) or (n, k); the result has its shape."""
     if _dposv is None:
-        _bind_lapack()
+        bind_lapack()
     _, x, info = _dposv(a, b)
     return None if info else x
+
+
+def is_positive_definite(a: np.ndarray) -> bool:
+    """Whether the symmetric matrix ``a`` is positive definite (its Cholesky factor exists;
+    ≈ 0.5 µs for 6 × 6, against ≈ 3 µs for its eigenvalues)."""
+    if _dpotrf is None:
+        bind_lapack()
+    return _dpotrf(a)[1] == 0

@@ -22,6 +22,11 @@ class PassthroughMapper(Mapper):
     description = "forward an EEF twist from an oracle, script or keyboard source unchanged"
     options = (Option("scale", "float", 1.0, "gain on the incoming twist (1)", min=0.0, max=10.0),)
 
+    _last: tuple[Sample, Mode, float, Command] | None = None
+    """The previous call's sample, mode, scale and result: a source slower than the tick
+    leaves its newest sample in place for several ticks, and the command is a function of
+    those three alone (commands are immutable)."""
+
     def reset(self, state: RobotState) -> None:
         """Nothing to re-anchor: the twist is already relative."""
 
@@ -30,6 +35,15 @@ class PassthroughMapper(Mapper):
         sample = next((s for s in samples.values() if s.kind == "eef"), None)
         if sample is None:
             return Command.hold()
+        scale = self.opts["scale"]
+        last = self._last
+        if last is not None and last[0] is sample and last[1] is mode and last[2] == scale:
+            return last[3]
+        cmd = self._map(sample, mode, scale)
+        self._last = (sample, mode, scale, cmd)
+        return cmd
+
+    def _map(self, sample: Sample, mode: Mode, scale: float) -> Command:
         twist = np.asarray(sample.values.get("twist", _ZERO6), dtype=float)
         grip = sample.values.get("gripper")
         gripper = None if grip is None else float(np.asarray(grip).reshape(-1)[0])
@@ -39,7 +53,7 @@ class PassthroughMapper(Mapper):
             gripper = None
         if mode not in MOVING:
             return Command.hold(gripper)
-        return Command(twist * self.opts["scale"], gripper)
+        return Command(twist * scale, gripper)
 
     def scales(self) -> dict[str, float]:
         return {"scale": self.opts["scale"]}

@@ -320,18 +320,22 @@ class MujocoBackend(_ArmBackend):
         self._good_qpos = np.zeros(m.nq)
         self._good_qvel = np.zeros(m.nv)
         self._good_act = np.zeros(m.na)
-        self._jac_full = np.zeros((6, m.nv))
+        self._jac_full = np.zeros((6, m.nv))  # rows [ω, v]
+        self._jac_rows = (self._jac_full[3:], self._jac_full[:3])  # mj_jacSite's jacp, jacr
+        f_left, f_right = (int(a) for a in self._fingers_q)
+        self._fingers = slice(f_left, f_left + 2) if f_right == f_left + 1 else self._fingers_q
         d = self.data  # views into MjData, made once (each attribute access makes a new one)
         self._warn_view = d.warning.number
         self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
-        self._tcp_pos, self._tcp_mat = d.site_xpos[self._tcp], d.site_xmat[self._tcp]
-        self._ft_pos, self._ft_mat = d.site_xpos[self._ft], d.site_xmat[self._ft]
+        self._tcp_pos, self._tcp_rot = d.site_xpos[self._tcp], d.site_xmat[self._tcp].reshape(3, 3)
+        self._ft_pos, self._ft_rot_t = d.site_xpos[self._ft], d.site_xmat[self._ft].reshape(3, 3).T
+        self._eef_base = np.eye(4)
         self._ft_read = d.sensordata[self._sensor_slice].reshape(3, 3)
         self._grip_com = d.subtree_com[self._gripper_body]
         self._note_warnings()
         self._grip_ref = 0.0
         self.m_grip = float(m.body_subtreemass[self._gripper_body])
-        self._dt = m.opt.timestep
+        self._dt = self._h = m.opt.timestep
         self._substeps = 1
 
     def capabilities(self) -> frozenset[str]:
@@ -413,10 +417,10 @@ class MujocoBackend(_ArmBackend):
         self._warn_total = int(self._warn_counts.sum())
 
     def _save_good(self) -> None:
-        np.copyto(self._good_qpos, self._qpos)
-        np.copyto(self._good_qvel, self._qvel)
+        self._good_qpos[:] = self._qpos
+        self._good_qvel[:] = self._qvel
         if self.model.na:
-            np.copyto(self._good_act, self.data.act)
+            self._good_act[:] = self.data.act
 
     def step(self, dt: float) -> None:
         """Advance ``dt``: ``ceil(dt / 2 ms)`` equal physics steps (one at the 2 ms period)."""
@@ -429,8 +433,8 @@ class MujocoBackend(_ArmBackend):
         if dt != self._dt:  # whole physics steps of at most PHYSICS_DT_S per engine period
             self._dt = dt
             self._substeps = max(1, math.ceil(dt / PHYSICS_DT_S - 1e-9))
-            m.opt.timestep = dt / self._substeps
-        n, h = self._substeps, m.opt.timestep
+            m.opt.timestep = self._h = dt / self._substeps
+        n, h = self._substeps, self._h
         fault = ""
         ctrl_view = self._ctrl
         grip_step = self.opts["gripper_speed"] * h
@@ -497,19 +501,18 @@ class MujocoBackend(_ArmBackend):
         if not self._loaded:
             self._load()
         mj, d = self._mj, self.data
-        jac_full = self._jac_full  # rows [ω, v]; positions and com are current (mj_step1)
-        mj.mj_jacSite(self.model, d, jac_full[3:], jac_full[:3], self._tcp)
-        jac = jac_full[:, :6].copy()
+        # rows [ω, v]; positions and com are current (mj_step1)
+        mj.mj_jacSite(self.model, d, *self._jac_rows, self._tcp)
+        jac = self._jac_full[:, :6].copy()
         qpos = self._qpos
         qd = self._qvel[:6].copy()
-        eef = np.empty((4, 4))
-        eef[:3, :3] = self._tcp_mat.reshape(3, 3)
+        eef = self._eef_base.copy()
+        eef[:3, :3] = self._tcp_rot
         eef[:3, 3] = self._tcp_pos
-        eef[3] = (0.0, 0.0, 0.0, 1.0)
         # both sites sit on the gripper body with its orientation: one rotation to B turns
         # the force and torque (wrist on tool) and the accelerometer's a - g (rows of S)
         (sfx, sfy, sfz), (stx, sty, stz), (ax, ay, az) = (
-            self._ft_read @ self._ft_mat.reshape(3, 3).T).tolist()
+            self._ft_read.dot(self._ft_rot_t)).tolist()
         mg = self.m_grip
         fx, fy, fz = mg * ax, mg * ay, mg * az  # m (a - g) of the gripper
         rx, ry, rz = (self._grip_com - self._ft_pos).tolist()
@@ -522,9 +525,9 @@ class MujocoBackend(_ArmBackend):
                 objects[name] = qpos[qadr:qadr + 7].copy()
             else:
                 objects[name] = np.concatenate([d.mocap_pos[mocap], d.mocap_quat[mocap]])
-        f1, f2 = qpos[self._fingers_q].tolist()
+        f1, f2 = qpos[self._fingers].tolist()
         self._state = RobotState(
-            t_ns=self.t_ns, q=qpos[:6].copy(), qd=qd, eef=eef, eef_twist=jac @ qd,
+            t_ns=self.t_ns, q=qpos[:6].copy(), qd=qd, eef=eef, eef_twist=jac.dot(qd),
             jacobian=jac, force=f_env, torque=t_env, gripper=OPENING_MAX_M - f1 - f2,
             objects=objects, contacts=self._contacts(), fault=self._fault)
         self._fault = ""

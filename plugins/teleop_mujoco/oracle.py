@@ -311,8 +311,9 @@ class OracleSource(InputSource):
         if view is None:
             return Sample(now_ns, self.context.role, "eef",
                           {"twist": np.zeros(6), "gripper": np.zeros(1)}, events)
-        if not (np.all(np.isfinite(view.eef)) and all(
-                np.all(np.isfinite(o)) for o in view.objects.values())):
+        # positions in metres: their sum is finite exactly when every one is
+        if not math.isfinite(sum(view.eef.tolist()) + sum(
+                sum(np.ravel(o).tolist()) for o in view.objects.values())):
             return Sample(now_ns, self.context.role, "eef", {}, events, valid=False,
                           reason="the task view holds non-finite positions")
         if self._plan is None:
