@@ -198,16 +198,30 @@ def ik_step(jac: np.ndarray, twist: np.ndarray, q: np.ndarray, dt: float,
     x = (params.posture_gain * (params.posture - q)
          if params.posture is not None and params.posture_gain > 0 else None)
     qd, lam, gram = _dls(jac, twist, x, params.sigma_eps, params.lambda_max)
-    # joint speed limits: one scale keeps the TCP direction
+    # joint speed limits: one scale keeps the TCP direction (plain loops over the few
+    # joints: cheaper than NumPy and than generator expressions)
     bounds = params._bounds
-    ratio = max(abs(v) * inv for v, (_, _, inv) in zip(qd.tolist(), bounds, strict=True))
-    scale = 1.0 / ratio if ratio > 1.0 else 1.0
+    qd_list = qd.tolist()
+    if len(qd_list) != len(bounds):
+        raise ValueError(f"ik_step: {len(qd_list)} joints, limits for {len(bounds)}")
+    ratio = 0.0
+    for v, (_, _, inv) in zip(qd_list, bounds):
+        r = abs(v) * inv
+        if r > ratio:
+            ratio = r
+    scale = 1.0
     if ratio > 1.0:
+        scale = 1.0 / ratio
         qd = qd * scale
+        qd_list = qd.tolist()
     saturated = np.zeros(n, bool)
     m = params.margin
-    if all(lo <= qi + v * dt <= hi for qi, v, (lo, hi, _) in zip(
-            q.tolist(), qd.tolist(), bounds, strict=True)):
+    inside = True
+    for qi, v, (lo, hi, _) in zip(q.tolist(), qd_list, bounds):
+        if not lo <= qi + v * dt <= hi:
+            inside = False
+            break
+    if inside:
         return qd, IKInfo(gram, lam, scale, saturated)
     # position margins: per-joint velocity bounds for this step (never pushing a joint out)
     lo = np.minimum(np.maximum(-params.qd_max, (params.q_min + m - q) / dt), 0.0)

@@ -24,7 +24,13 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from console.interfaces import Option
-from console.kinematics.linalg import all_finite, bind_lapack, spd_solve, sym_eigvals
+from console.kinematics.linalg import (
+    all_finite,
+    bind_lapack,
+    is_positive_definite,
+    spd_solve,
+    sym_eigvals,
+)
 from console.types import LATCHING, Limits, RobotState, SafetyStatus, Status
 
 SAFETY_OPTIONS = (
@@ -117,7 +123,8 @@ _MESSAGES = {
 
 _STOPPING = LATCHING | {Status.INVALID_INPUT, Status.STALE_INPUT}
 """Codes that make the target zero."""
-_DAMP6 = 1e-6 * np.eye(6)
+_EYE6 = np.eye(6)
+_DAMP6 = 1e-6 * _EYE6
 """Damping of the J⁺ used to read joint velocities off a twist (J is 6 × n)."""
 
 
@@ -257,18 +264,25 @@ class Governor:
         jac = state.jacobian
         if jac is not None and jac.size:
             jjt = jac.dot(jac.T)  # shared by the condition number and J⁺ (J is 6 × n)
-            sig2 = sym_eigvals(jjt)  # σ_i² of J, ascending
-            tw = self._singularity(tw, jac, jjt, sig2, state.q, active)
-            tw = self._joints(tw, jac, jjt, sig2, state.q, active)
+            # σ_max² ≤ trace(J Jᵀ), so if J Jᵀ − (trace / cond_decel²) I is positive
+            # definite then σ_min² exceeds that shift and the condition number is below
+            # cond_decel; only otherwise are the eigenvalues needed (a sixth of the cost)
+            shift = float(jjt.trace()) / (c.cond_decel * c.cond_decel)
+            if jjt.shape == (6, 6) and is_positive_definite(jjt - shift * _EYE6):
+                sig_min2 = shift  # a lower bound of σ_min²
+            else:
+                sig2 = sym_eigvals(jjt)  # σ_i² of J, ascending
+                sig_min2 = float(sig2[0])
+                tw = self._singularity(tw, jac, jjt, _cond(sig2), state.q, active)
+            tw = self._joints(tw, jac, jjt, sig_min2, state.q, active)
         tw = self._workspace(tw, state.eef[:3, 3].tolist(), active)
         _clip3(tw, 0, c.max_angular_speed)
         _clip3(tw, 3, c.max_linear_speed)
         return tw
 
-    def _singularity(self, tw: list[float], jac: np.ndarray, jjt: np.ndarray,
-                     sig2: np.ndarray, q: np.ndarray, active: set[Status]) -> list[float]:
+    def _singularity(self, tw: list[float], jac: np.ndarray, jjt: np.ndarray, cond: float,
+                     q: np.ndarray, active: set[Status]) -> list[float]:
         c = self.config
-        cond = _cond(sig2)
         if cond <= c.cond_decel:
             return tw
         v = np.array(tw)
@@ -292,9 +306,11 @@ class Governor:
         k = 1.0 - (cond - c.cond_decel) / (c.cond_halt - c.cond_decel)
         return [x * k for x in tw]
 
-    def _joints(self, tw: list[float], jac: np.ndarray, jjt: np.ndarray, sig2: np.ndarray,
+    def _joints(self, tw: list[float], jac: np.ndarray, jjt: np.ndarray, sig_min2: float,
                 q: np.ndarray, active: set[Status]) -> list[float]:
-        """No joint velocity toward a limit within the margin; joint speeds within limits."""
+        """No joint velocity toward a limit within the margin; joint speeds within limits.
+
+        ``sig_min2`` is ``σ_min²`` of J or a lower bound of it."""
         bounds = self._joint_bounds
         if len(bounds) != q.size:
             return tw
@@ -302,11 +318,15 @@ class Governor:
         # |q̇_i| ≤ ‖q̇‖ ≤ ‖V‖ / σ_min (the damped J⁺ below maps no further), so with every
         # joint outside its margin band and that bound within the slowest joint's limit,
         # neither check can act: skip the solve (exact, not an approximation)
-        if sig2[0] > 1e-24 and all(lo < qi < hi for qi, (lo, hi, _) in zip(
-                q_list, bounds, strict=True)):
-            speed = math.sqrt(sum(x * x for x in tw) / sig2[0])
-            if speed * self._inv_qd_max <= 1.0:
-                return tw
+        if sig_min2 > 1e-24:
+            for qi, (lo, hi, _) in zip(q_list, bounds):
+                if not lo < qi < hi:
+                    break
+            else:
+                a, b, c, d, e, f = tw
+                speed = math.sqrt((a * a + b * b + c * c + d * d + e * e + f * f) / sig_min2)
+                if speed * self._inv_qd_max <= 1.0:
+                    return tw
         qd = (jac.T @ spd_solve(jjt + _DAMP6, np.array(tw))).tolist()
         blocked = False
         over = 0.0
