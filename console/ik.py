@@ -205,7 +205,7 @@ def ik_step(jac: np.ndarray, twist: np.ndarray, q: np.ndarray, dt: float,
     if len(qd_list) != len(bounds):
         raise ValueError(f"ik_step: {len(qd_list)} joints, limits for {len(bounds)}")
     ratio = 0.0
-    for v, (_, _, inv) in zip(qd_list, bounds):
+    for v, (_, _, inv) in zip(qd_list, bounds, strict=True):
         r = abs(v) * inv
         if r > ratio:
             ratio = r
@@ -217,7 +217,7 @@ def ik_step(jac: np.ndarray, twist: np.ndarray, q: np.ndarray, dt: float,
     saturated = np.zeros(n, bool)
     m = params.margin
     inside = True
-    for qi, v, (lo, hi, _) in zip(q.tolist(), qd_list, bounds):
+    for qi, v, (lo, hi, _) in zip(q.tolist(), qd_list, bounds, strict=True):
         if not lo <= qi + v * dt <= hi:
             inside = False
             break

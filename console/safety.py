@@ -319,7 +319,7 @@ class Governor:
         # joint outside its margin band and that bound within the slowest joint's limit,
         # neither check can act: skip the solve (exact, not an approximation)
         if sig_min2 > 1e-24:
-            for qi, (lo, hi, _) in zip(q_list, bounds):
+            for qi, (lo, hi, _) in zip(q_list, bounds, strict=True):
                 if not lo < qi < hi:
                     break
             else:
