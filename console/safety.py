@@ -141,6 +141,16 @@ def _clip3(x: list[float], i: int, limit: float) -> None:
         x[i], x[i + 1], x[i + 2] = a * k, b * k, c * k
 
 
+def _toward3(p: list[float], t: list[float], i: int, limit: float) -> tuple[float, ...]:
+    """``p[i:i+3]`` moved toward ``t[i:i+3]`` by a step of norm at most ``limit``."""
+    a, b, c = t[i] - p[i], t[i + 1] - p[i + 1], t[i + 2] - p[i + 2]
+    n = math.sqrt(a * a + b * b + c * c)
+    if n > limit:
+        k = limit / n
+        a, b, c = a * k, b * k, c * k
+    return p[i] + a, p[i + 1] + b, p[i + 2] + c
+
+
 def _cond(sig2: np.ndarray) -> float:
     """Condition number σ_max / σ_min of a Jacobian J from the eigenvalues ``σ_i²`` of
     ``J Jᵀ`` (ascending)."""
@@ -267,7 +277,8 @@ class Governor:
             # σ_max² ≤ trace(J Jᵀ), so if J Jᵀ − (trace / cond_decel²) I is positive
             # definite then σ_min² exceeds that shift and the condition number is below
             # cond_decel; only otherwise are the eigenvalues needed (a sixth of the cost)
-            shift = float(jjt.trace()) / (c.cond_decel * c.cond_decel)
+            flat = jac.ravel()
+            shift = float(flat.dot(flat)) / (c.cond_decel * c.cond_decel)  # trace = ‖J‖²
             if jjt.shape == (6, 6) and is_positive_definite(jjt - shift * _EYE6):
                 sig_min2 = shift  # a lower bound of σ_min²
             else:
@@ -371,8 +382,6 @@ class Governor:
         """Move from the previous output toward ``target`` within the acceleration limits."""
         c = self.config
         prev = self.previous
-        step = [t - p for t, p in zip(target, prev, strict=True)]
-        _clip3(step, 0, c.max_angular_accel * dt)
-        _clip3(step, 3, c.max_linear_accel * dt)
-        self.previous = out = [p + d for p, d in zip(prev, step, strict=True)]
+        self.previous = out = [*_toward3(prev, target, 0, c.max_angular_accel * dt),
+                               *_toward3(prev, target, 3, c.max_linear_accel * dt)]
         return np.array(out)
