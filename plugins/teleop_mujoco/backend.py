@@ -526,10 +526,11 @@ class MujocoBackend(_ArmBackend):
             else:
                 objects[name] = np.concatenate([d.mocap_pos[mocap], d.mocap_quat[mocap]])
         f1, f2 = qpos[self._fingers].tolist()
+        # positional: t_ns, q, qd, eef, eef_twist, jacobian, force, torque, gripper,
+        # objects, contacts, fault (keywords cost a third more, every tick)
         self._state = RobotState(
-            t_ns=self.t_ns, q=qpos[:6].copy(), qd=qd, eef=eef, eef_twist=jac.dot(qd),
-            jacobian=jac, force=f_env, torque=t_env, gripper=OPENING_MAX_M - f1 - f2,
-            objects=objects, contacts=self._contacts(), fault=self._fault)
+            self.t_ns, qpos[:6].copy(), qd, eef, jac.dot(qd), jac, f_env, t_env,
+            OPENING_MAX_M - f1 - f2, objects, self._contacts(), self._fault)
         self._fault = ""
         return self._state
 
@@ -540,7 +541,7 @@ class MujocoBackend(_ArmBackend):
             return frozenset()
         cls = self._geom_class_list
         key = 0
-        for g1, g2 in d.contact.geom[:n].tolist():
+        for g1, g2 in d.contact.geom.tolist():  # the list's length is d.ncon
             c1, c2 = cls[g1], cls[g2]
             if c1 and c2:
                 key |= 1 << (c1 * 8 + c2 if c1 <= c2 else c2 * 8 + c1)
