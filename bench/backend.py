@@ -13,7 +13,9 @@ Peers in the same run: ``np.linalg.pinv`` (the plain pseudo-inverse a DLS step r
 and the ``kinematic`` backend (no physics) on the same motion.
 
 Run: ``.venv/bin/python bench/backend.py [seed]``. Prints µs per tick and the realtime
-factors (simulated seconds per wall / CPU second; target ≥ 20).
+factors (simulated seconds per wall / CPU second; target ≥ 20): the split from one
+timed run, the factor itself from three untimed runs of the same trial (their median), as
+the timers' own cost (a few µs per tick) is no part of the tick.
 """
 
 from __future__ import annotations
@@ -68,8 +70,7 @@ class _TimedMujoco:
         return getattr(self._mj, name)
 
 
-def run(seed: int = 7, task: str = "pick-place", backend: str = "mujoco") -> dict:
-    from console.engine import Session
+def _profile(task: str, backend: str):
     from console.profiles import load_profile
 
     profile = load_profile(str(ROOT / "profiles" / "demo-mujoco.toml")).with_task(task)
@@ -79,7 +80,32 @@ def run(seed: int = 7, task: str = "pick-place", backend: str = "mujoco") -> dic
         from console.profiles import PluginSpec
 
         profile = replace(profile, backend=PluginSpec(backend, {}))
-    session = Session(profile, seed=seed, stage_timing=True)
+    return profile
+
+
+def plain(seed: int = 7, task: str = "pick-place", backend: str = "mujoco") -> tuple[float, float]:
+    """The trial with nothing timed but the loop: realtime factors (CPU, wall)."""
+    from console.engine import Session
+
+    session = Session(_profile(task, backend), seed=seed)
+    session.open()
+    session.start_trial()
+    limit = int(round(session.profile.engine["max_trial_s"] / session.period_s))
+    w, c = time.perf_counter_ns(), time.thread_time_ns()
+    while not session.task_done and session.ticks < limit:
+        session.tick(session.ticks * session.period_ns)
+    cpu, wall = time.thread_time_ns() - c, time.perf_counter_ns() - w
+    sim_s = session.ticks * session.period_s
+    session.stop_trial()
+    session.close()
+    return sim_s / (cpu * 1e-9), sim_s / (wall * 1e-9)
+
+
+def run(seed: int = 7, task: str = "pick-place", backend: str = "mujoco") -> dict:
+    """The trial with every part timed (the timers cost the tick a few µs)."""
+    from console.engine import Session
+
+    session = Session(_profile(task, backend), seed=seed, stage_timing=True)
     session.open()
     b = session.backend
     ik = _Timer(b._ik)
@@ -150,8 +176,13 @@ def main() -> int:
         print(f"  wall µs/tick: {walls}")
         stages = "  ".join(f"{k} {v:6.1f}" for k, v in r["stages"].items())
         print(f"  engine stages, wall µs/tick: {stages}")
-        print(f"  realtime factor: {r['rtf_cpu']:.1f} (CPU), {r['rtf_wall']:.1f} (wall; "
-              "target ≥ 20)")
+        print(f"  realtime factor with the timers: {r['rtf_cpu']:.1f} (CPU), "
+              f"{r['rtf_wall']:.1f} (wall)")
+        runs = sorted(plain(seed, backend=backend) for _ in range(3))
+        cpu, wall = runs[1]
+        print(f"  realtime factor, untimed (median of 3 runs by CPU): {cpu:.1f} (CPU), "
+              f"{wall:.1f} (wall; target ≥ 20); all CPU: "
+              f"{', '.join(f'{x[0]:.1f}' for x in runs)}")
     return 0
 
 
