@@ -6,15 +6,21 @@ off (the engine records whenever ``session.recorder`` is set), so both condition
 the process, the warm caches and the machine's load. Per block we measure
 
 - wall time per tick (what a deadline sees),
-- the engine process's CPU time per tick (all its threads), and
-- the CPU time spent inside ``Recorder.log`` / ``log_tick`` (thread CPU clock around each
-  call, less the clock's own cost measured beforehand; ``timed`` blocks only),
+- the engine process's CPU time per tick (all its threads),
+- the tick thread's CPU time per tick, and
+- the CPU time spent inside the recorder's calls (``log``, ``log_tick``, ``log_sample``;
+  thread CPU clock around each call, less the clock's own cost measured beforehand;
+  ``timed`` blocks only),
 
 and report medians over blocks, the overhead (the median of each recorded block's ratio to
-the unrecorded blocks on either side of it), the writer process's CPU per message and
-per recorded tick (it runs on the other core, but on a 2-core machine it
-competes with the engine, so it is compared with the tick's own CPU time) and the file
-size per minute of session. A paced part then ticks at 500 Hz with and without recording.
+the unrecorded blocks on either side of it), the recording's cost in the tick thread in µs
+(the median of each recorded block's difference to its neighbours: the recorder's calls
+and what they cost the rest of the tick through the caches; the writer process works up
+to ≈60 ms behind, so some of what it costs the tick lands on the neighbours), the
+writer process's CPU per message and per recorded tick (it runs on the other core, but on
+a 2-core machine it competes with the engine, so it is compared with the tick's own CPU
+time), the file size per minute of session and the load average. A paced part then ticks
+at 500 Hz with and without recording.
 
 Conditions, in turn: ``off`` (no recording), ``engine`` (the engine's ``_log_tick`` as it
 is: one ``Recorder.log_tick`` record per tick, plus ``log_sample`` for the inputs), ``off``
@@ -57,11 +63,20 @@ def _paired_overhead(blocks: list[tuple[str, float]], cond: str) -> float:
         for i, (c, x) in enumerate(blocks[:-1]) if c == cond and i > 0]) - 1
 
 
+def _paired_delta(blocks: list[tuple[str, float]], cond: str) -> float:
+    """Median over the ``cond`` blocks of block - mean of the unrecorded blocks on either
+    side (s per tick)."""
+    return statistics.median([
+        x - (blocks[i - 1][1] + blocks[i + 1][1]) / 2
+        for i, (c, x) in enumerate(blocks[:-1]) if c == cond and i > 0])
+
+
 def main(profile_name: str = "demo-mujoco", ticks: int = 30_000) -> dict:
     from console.engine import Session
     from console.profiles import load_profile
     from console.recording import open_reader
 
+    load0 = os.getloadavg()
     profile = load_profile(profile_name)
     session = Session(profile, seed=0)
     session.open()
@@ -74,7 +89,7 @@ def main(profile_name: str = "demo-mujoco", ticks: int = 30_000) -> dict:
     scheduling = session.claim_loop_thread()
     rec = session.recorder
     inside = [0, 0]  # CPU ns inside the recorder's calls, calls
-    timed = {name: getattr(rec, name) for name in ("log", "log_tick")}
+    timed = {name: getattr(rec, name) for name in ("log", "log_tick", "log_sample")}
 
     def timer(real):
         def call(*args, **kw):  # CPU time inside the recorder's call, in the tick thread
@@ -99,7 +114,8 @@ def main(profile_name: str = "demo-mujoco", ticks: int = 30_000) -> dict:
     wall: dict[str, list[float]] = {c: [] for c in CONDITIONS}
     cpu: dict[str, list[float]] = {c: [] for c in CONDITIONS}
     main_cpu: dict[str, list[float]] = {c: [] for c in CONDITIONS}
-    blocks: list[tuple[str, float, float]] = []  # (condition, wall, CPU per tick) in order
+    blocks: list[tuple[str, float, float, float]] = []  # (condition, wall, CPU, tick-thread
+    # CPU per tick) in order
     k = 0
     session.recorder = None
     for _ in range(BLOCK):  # warm-up
@@ -119,7 +135,7 @@ def main(profile_name: str = "demo-mujoco", ticks: int = 30_000) -> dict:
             k += 1
         w1, c1, m1 = time.perf_counter(), time.process_time(), time.thread_time()
         main_cpu[cond].append((m1 - m0) / BLOCK)
-        blocks.append((cond, (w1 - w0) / BLOCK, (c1 - c0) / BLOCK))
+        blocks.append((cond, (w1 - w0) / BLOCK, (c1 - c0) / BLOCK, (m1 - m0) / BLOCK))
         wall[cond].append((w1 - w0) / BLOCK)
         cpu[cond].append((c1 - c0) / BLOCK)
         rec_ticks += BLOCK if cond != "off" else 0
@@ -157,8 +173,9 @@ def main(profile_name: str = "demo-mujoco", ticks: int = 30_000) -> dict:
         **{f"tick_wall_us_{c}": med_w[c] * 1e6 for c in CONDITIONS},
         **{f"tick_cpu_us_{c}": med_c[c] * 1e6 for c in CONDITIONS},
         **{f"tick_main_cpu_us_{c}": statistics.median(main_cpu[c]) * 1e6 for c in CONDITIONS},
-        "overhead_wall_engine": _paired_overhead([(c, w) for c, w, _ in blocks], "engine"),
-        "overhead_cpu_engine": _paired_overhead([(c, x) for c, _, x in blocks], "engine"),
+        "overhead_wall_engine": _paired_overhead([(c, w) for c, w, _, _ in blocks], "engine"),
+        "overhead_cpu_engine": _paired_overhead([(c, x) for c, _, x, _ in blocks], "engine"),
+        "cost_us_engine": _paired_delta([(c, m) for c, _, _, m in blocks], "engine") * 1e6,
         "log_us_per_tick": (inside[0] - inside[1] * timer_ns) / 1e3 / (len(wall["timed"])
                                                                       * BLOCK),
         "log_calls_per_tick": inside[1] / (len(wall["timed"]) * BLOCK),
@@ -168,6 +185,7 @@ def main(profile_name: str = "demo-mujoco", ticks: int = 30_000) -> dict:
         "dropped": rec.dropped, "error": rec.error, "close_drain_s": drain_s,
         "file_bytes": size, "mb_per_minute": size / 1e6 / (rec_ticks * session.period_s / 60),
         "complete": r.complete, "scheduling": scheduling,
+        "load_before": load0, "load_after": os.getloadavg(),
         **{f"rt_tick_p50_us_{c}": float(np.percentile(v, 50)) for c, v in rt.items()},
         **{f"rt_tick_p99_us_{c}": float(np.percentile(v, 99)) for c, v in rt.items()},
         **{f"rt_miss_pct_{c}": 100 * misses[c] / max(len(rt[c]), 1) for c in rt},
@@ -187,9 +205,10 @@ if __name__ == "__main__":
         if c != "off":
             line += (f"   overhead wall {res[f'overhead_wall_{c}'] * 100:+5.1f} %  "
                      f"CPU {res[f'overhead_cpu_{c}'] * 100:+5.1f} %"
-                     f"\n{'':<33}of which CPU in Recorder.log / log_tick (timed blocks) "
-                     f"{res['log_us_per_tick']:5.1f} us ({res['log_calls_per_tick']:.2f} "
-                     "calls per tick)")
+                     f"\n{'':<33}recording's cost in the tick thread "
+                     f"{res['cost_us_engine']:+5.1f} us per tick, of which CPU in the "
+                     f"recorder's calls (timed blocks) {res['log_us_per_tick']:4.1f} us "
+                     f"({res['log_calls_per_tick']:.2f} calls per tick)")
         print(line)
     print(f"  {res['messages']} messages ({res['messages_per_tick']:.2f} per recorded tick); "
           f"writer process {res['writer_cpu_us_per_message']:.1f} us CPU per message = "
@@ -202,3 +221,5 @@ if __name__ == "__main__":
     print(f"  file {res['file_bytes'] / 1e6:.2f} MB = {res['mb_per_minute']:.2f} MB per minute "
           f"of session; dropped {res['dropped']}; complete {res['complete']}; "
           f"close drained in {res['close_drain_s']:.2f} s")
+    before, after = (", ".join(f"{x:.2f}" for x in res[k]) for k in ("load_before", "load_after"))
+    print(f"  load average (1, 5, 15 min) before {before}; after {after}")

@@ -567,9 +567,8 @@ class Session:
     def _log_tick(self, raw: Command, governed: Command, st: RobotState, now_ns: int) -> None:
         """The per-tick channels as one record (the writer process splits it and builds the
         JSON and the Foxglove messages, off the tick); ``/tf`` every 10th tick."""
-        self.recorder.log_tick(now_ns, raw, governed, self.safety.code.name, st,
-                               self.vibration if self.sinks else None,
-                               tf=self.ticks % 10 == 0)
+        self.recorder.log_tick(now_ns, raw, governed, self.safety.code._name_, st,
+                               self.vibration if self.sinks else None, self.ticks % 10 == 0)
 
     # ------------------------------------------------------------------ loops
 

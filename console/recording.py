@@ -12,13 +12,18 @@ How writing stays off the tick (measured in ``bench/recording.py``):
   no float formatting) and appends that record to a batch; the engine's per-tick channels
   (commands, joints, EEF, tf, wrench, vibration) go as **one** ``Recorder.log_tick``
   record: the tick's float64 arrays as one bytes string and a few scalars (≈1.5 µs with
-  warm caches, ≈5 µs on a loaded machine, where the physics step leaves them cold). A
-  batch (≤ 512 messages or 50 ms) is marshalled in one call, goes into a
-  bounded queue (``max_queue`` messages in flight; overflow is counted in ``dropped``,
-  never silent) and from there into a non-blocking pipe to a **writer process** (this
-  file run as a script), written from ``log`` itself when the pipe has room: no sender
-  thread, so no GIL hand-offs. The writer process runs at nice 10: it has a queue, the
-  tick has deadlines.
+  warm caches, ≈3 µs in the loop, where the physics step leaves them cold). A batch
+  (≤ 512 messages or 50 ms) is marshalled in one call, goes into a bounded queue
+  (``max_queue`` messages in flight; overflow is counted in ``dropped``, never silent,
+  and the queue drains again once the writer catches up) and from there, in one
+  ``writev``, into a non-blocking pipe to a **writer process** (this file run as a
+  script), written from ``log`` itself when the pipe has room (≈0.1 ms per 512-message
+  batch). No thread: the writer's status lines are read at hand-overs, so nothing
+  competes with the tick for the GIL.
+- The writer process runs at nice 10 (it has a queue, the tick has deadlines) and off the
+  last core, which a real-time loop claims (``Session.claim_loop_thread``); it reads its
+  pipe every ``POLL_S`` instead of waiting on it, so the tick's writes wake nobody (a
+  wake-up is an interrupt to the other core, ≈40 µs of the tick in a VM).
 - The writer process splits ``log_tick`` records into the channels' messages and builds
   the JSON (orjson: ≈25 ns per float against ≈450 ns for the standard library) and the
   Foxglove messages; MCAP framing and zstd run there too, on the other core. The
@@ -55,13 +60,13 @@ import signal
 import struct
 import subprocess
 import sys
-import threading
 import time
 import zlib
 from collections import deque
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from io import BytesIO
+from itertools import islice
 from pathlib import Path
 from typing import Any
 
@@ -281,13 +286,15 @@ def _pack_sample(s: Sample) -> tuple:
     vals = {}
     for k, v in s.values.items():
         a = v if type(v) is _ND else np.asarray(v)
-        vals[k] = (_dt(a.dtype), a.shape, a.tobytes())
-    g = s.gesture
+        d = a.dtype
+        vals[k] = ("<f8" if d is _F8 else _dt(d), a.shape, a.tobytes())
+    g, t, valid, motion = s.gesture, s.t_ns, s.valid, s.motion
     gt = None if g is None else (int(g.label), str(g.name), float(g.log_likelihood),
                                  float(g.p0), int(g.debounce), int(g.debounce_frames))
-    return ("s", int(s.t_ns), s.source, s.kind, vals,
+    return ("s", t if type(t) is int else int(t), s.source, s.kind, vals,
             tuple([e.name for e in s.events]) if s.events else (),
-            bool(s.valid), s.reason, gt, bool(s.motion))
+            valid if type(valid) is bool else bool(valid), s.reason, gt,
+            motion if type(motion) is bool else bool(motion))
 
 
 # ---------------------------------------------------------------------------------------
@@ -296,11 +303,14 @@ def _pack_sample(s: Sample) -> tuple:
 
 _FRAME = struct.Struct("<I")
 _dumps = marshal.dumps
+_monotonic = time.monotonic
 BATCH_S = 0.05
 """A batch goes to the writer at least this often (s): each hand-over costs the tick
-≈0.1-0.2 ms here, and this delay adds to the ≤ ``chunk_seconds`` a ``kill -9`` loses."""
+≈0.1 ms here, and this delay adds to the ≤ ``chunk_seconds`` a ``kill -9`` loses."""
 BATCH_MESSAGES = 512
 """... or as soon as it holds this many messages."""
+STATUS_S = 0.2
+"""The writer's status (bytes and messages written, an error) is read this often (s)."""
 
 
 def _sha256(text: str) -> str:
@@ -362,6 +372,14 @@ class Recorder:
                  attachments: Mapping[str, tuple[str, bytes]] | None = None,
                  chunk_seconds: float = 0.5, max_queue: int = 20000,
                  backpressure: bool | None = None) -> None:
+        # what log_tick touches every tick comes first: adjacent in the instance's values
+        self._room = -1           # max_queue - messages in flight; < 0: take _admit
+        self._batch: list = []    # records of the current batch (fresh builtins only)
+        self._nbuf = 0            # messages in _batch
+        self._due = time.monotonic() + BATCH_S  # hand the batch over by then (wall clock)
+        self._shapes: tuple = ()  # the last log_tick's array shapes
+        self._contacts: frozenset | None = frozenset()  # the last tick's contact set ...
+        self._names: list[str] = []  # ... and its names
         if not (chunk_seconds > 0 and np.isfinite(chunk_seconds)):
             raise RecordingError(f"chunk_seconds must be > 0, got {chunk_seconds!r}")
         if max_queue < 1:
@@ -399,20 +417,19 @@ class Recorder:
         self._max_queue = int(max_queue)
         self._backpressure = backpressure
         self._clock0: tuple[int, int] | None = None  # (first log time, wall ns then)
-        self._batch: list = []    # records of the current batch (fresh builtins only)
-        self._nbuf = 0            # messages in _batch
-        self._batch_t = time.monotonic()
+        self._status_due = self._due  # read the writer's status then
         self._queue: deque = deque()  # [bytes view, messages, offset] not yet in the pipe
         self._queued = 0          # messages handed to the queue
         self._sent = 0            # messages written to the pipe
         self._overflow = 0        # dropped for lack of room (caller thread only)
         self._after_error = 0     # dropped because the recorder had failed (caller only)
         self._status: dict = {"bytes": 0, "written": 0, "error": ""}
+        self._status_buf = b""    # a status line not yet complete
+        self._status_eof = False
         self._error = ""
         self._closing = False
         self._closed = False
         self._end: tuple | None = None
-        self._contacts: tuple[Any, list[str]] = (frozenset(), [])  # last set, its names
         assert self._proc.stdin is not None
         self._fd = self._proc.stdin.fileno()
         with contextlib.suppress(OSError, ImportError):
@@ -420,14 +437,15 @@ class Recorder:
 
             fcntl.fcntl(self._fd, 1031, 1 << 20)  # F_SETPIPE_SZ: 1 MiB of slack (Linux)
         os.set_blocking(self._fd, False)
-        self._status_thread = threading.Thread(target=self._read_status, daemon=True,
-                                               name="recording-status")
-        self._ready = threading.Event()
-        self._status_thread.start()
+        assert self._proc.stdout is not None
+        self._out = self._proc.stdout.fileno()
+        os.set_blocking(self._out, False)
+        self._status_poll = select.poll()
+        self._status_poll.register(self._out, select.POLLIN)
         self._control(("S", setup))
         # Wait until the file has its header and metadata: set-up problems surface here,
         # and nothing logged from now on waits for the writer's start-up (≈0.3 s).
-        if not self._ready.wait(30.0):
+        if not self._read_status(30.0, first=True):
             self._abort()
             raise RecordingError(f"the recording writer for {self.path} did not start in 30 s")
         if self._error:
@@ -455,27 +473,38 @@ class Recorder:
         """
         q = self._queue
         while q and not self._error:
-            item = q[0]
-            view, n, off = item
-            try:
-                k = os.write(self._fd, view[off:])
+            try:  # one system call for what is queued (a batch is its length and its body)
+                k = os.writev(self._fd, [view[off:] for view, _, off in islice(q, 16)])
             except BlockingIOError:
                 if not block:
                     return
-                select.select([], [self._fd], [], 0.5)
+                r, _, _ = select.select([] if self._status_eof else [self._out], [self._fd],
+                                        [], 0.5)
+                if r:  # the writer's status: read it, or it could wait for us to
+                    self._read_status()
                 continue
             except OSError as e:  # the writer process is gone (broken pipe)
-                self._status_thread.join(timeout=5)
+                self._read_status(5.0)  # its last words (an I/O error), up to its end
                 code = self._proc.poll()
                 self._set_error(self._status.get("error") or
                                 f"the recording writer stopped ({e}; exit code {code})")
                 return
-            off += k
-            if off >= len(view):
+            while k:
+                item = q[0]
+                view, n, off = item
+                if k < len(view) - off:
+                    item[2] = off + k
+                    break
+                k -= len(view) - off
                 q.popleft()
                 self._sent += n
-            else:
-                item[2] = off
+            self._set_room()
+
+    def _set_room(self) -> None:
+        """``_room``: messages that fit before the queue is full, or -1 while every call
+        must take ``_admit`` (before the first message, after an error, once closing)."""
+        self._room = (-1 if self._error or self._closing or self._clock0 is None
+                      else self._max_queue - (self._queued + self._nbuf - self._sent))
 
     # -- caller side ---------------------------------------------------------------------
 
@@ -494,7 +523,7 @@ class Recorder:
             raise RecordingError(
                 f"unknown recording topic {topic!r}; topics: {', '.join(CHANNELS)}")
         t_ns = t_ns if type(t_ns) is int else int(t_ns)
-        if not self._admit(t_ns, 1, f"log({topic!r})"):
+        if self._room < 1 and not self._admit(t_ns, 1, f"log({topic!r})"):
             return
         self._append((topic, t_ns, _pack_sample(payload) if type(payload) is Sample
                       else _pack(payload)), 1)
@@ -526,9 +555,8 @@ class Recorder:
             vibration: the feedback sinks' (3,) frequencies (Hz), or None without sinks.
             tf: also record ``/tf`` this tick.
         """
-        t_ns = t_ns if type(t_ns) is int else int(t_ns)
-        tw, gtw, q, qd, eef, force, torque = (raw.twist, governed.twist, state.q, state.qd,
-                                              state.eef, state.force, state.torque)
+        tw, gtw, q, qd, eef, force, torque = arrays = (
+            raw.twist, governed.twist, state.q, state.qd, state.eef, state.force, state.torque)
         try:
             f8 = (_F8 is tw.dtype is gtw.dtype is q.dtype is qd.dtype is eef.dtype
                   is force.dtype is torque.dtype)
@@ -537,39 +565,41 @@ class Recorder:
         if not f8:
             self._log_tick_by_message(t_ns, raw, governed, code, state, vibration, tf)
             return
-        n = 5 + (vibration is not None) + bool(tf)
-        if (self._error or self._closing or self._clock0 is None  # _admit's quick yes, inline
-                or self._queued + self._nbuf - self._sent + n > self._max_queue):
-            if not self._admit(t_ns, n, "log_tick()"):
-                return
-        arrays = (tw, gtw, q, qd, eef, force, torque)
+        n = 5 + (vibration is not None) + (1 if tf else 0)
+        if self._room < n and not self._admit(t_ns, n, "log_tick()"):
+            return
         try:
             data = b"".join(arrays)
         except TypeError:  # not C-contiguous
             data = b"".join([a.tobytes() for a in arrays])  # C order
+        shapes = (tw.shape, gtw.shape, q.shape, qd.shape, eef.shape, force.shape, torque.shape)
+        if shapes != self._shapes:  # records share one tuple while the shapes stay
+            self._shapes = shapes
         g0, g1, g2, reanchor = raw.gripper, governed.gripper, state.gripper, raw.reanchor
-        self._batch.append((
-            "T", t_ns, data,
-            (tw.shape, gtw.shape, q.shape, qd.shape, eef.shape, force.shape, torque.shape),
+        contacts = state.contacts
+        self._batch.append((  # builtins only: marshal writes NumPy scalars as their bytes
+            "T", t_ns if type(t_ns) is int else int(t_ns), data, self._shapes,
             g0 if type(g0) is float or g0 is None else _pack(g0),
             reanchor if type(reanchor) is bool else _pack(reanchor),
             g1 if type(g1) is float or g1 is None else _pack(g1),
             code if type(code) is str else str(code),
             g2 if type(g2) is float else _pack(g2),
-            self._cached_contact_names(state.contacts),
+            self._names if contacts is self._contacts else self._names_of(contacts) if contacts
+            else [],  # (an empty set is a new object each time)
             None if vibration is None else _pack(vibration),
             _pack(state.objects) if tf else None))
-        self._nbuf += n  # _append, inline (this runs every tick)
-        if self._nbuf >= BATCH_MESSAGES or time.monotonic() - self._batch_t >= BATCH_S:
+        self._room -= n  # _append, inline (this runs every tick)
+        self._nbuf += n
+        if self._nbuf >= BATCH_MESSAGES or _monotonic() >= self._due:
             self._hand_over()
 
-    def _cached_contact_names(self, contacts: frozenset[tuple[str, str]]) -> list[str]:
-        """``_contact_names``, reused while the contact set stays the same (it changes
-        seldom; formatting it each tick cost as much as the rest of ``log_tick``)."""
-        last = self._contacts
-        if contacts is not last[0] and contacts != last[0]:
-            last = self._contacts = (contacts, _contact_names(contacts))
-        return last[1]
+    def _names_of(self, contacts: frozenset[tuple[str, str]]) -> list[str]:
+        """``_contact_names``, kept for the next ticks: the set seldom changes, and a
+        backend that caches its sets hands over the same object."""
+        if contacts != self._contacts:
+            self._names = _contact_names(contacts)
+        self._contacts = contacts if type(contacts) is frozenset else None  # not a mutable one
+        return self._names
 
     def _log_tick_by_message(self, t_ns: int, raw: Command, governed: Command, code: str,
                              state: RobotState, vibration: Any, tf: bool) -> None:
@@ -598,6 +628,9 @@ class Recorder:
         if self._clock0 is None:
             self._clock0 = (t_ns, time.monotonic_ns())
         in_flight = self._queued + self._nbuf - self._sent
+        if in_flight and in_flight + n > self._max_queue and self._queue:
+            self._drain()  # the writer may have caught up: then no more is lost
+            in_flight = self._queued + self._nbuf - self._sent
         if in_flight and in_flight + n > self._max_queue:
             if not self._may_wait(t_ns):
                 self._overflow += n
@@ -606,6 +639,7 @@ class Recorder:
             if self._error:
                 self._after_error += n
                 return False
+        self._set_room()
         return True
 
     def _append(self, record: tuple, n: int) -> None:
@@ -616,8 +650,9 @@ class Recorder:
         record, each of which would run with caches cold from the physics step.
         """
         self._batch.append(record)
+        self._room -= n
         self._nbuf += n
-        if self._nbuf >= BATCH_MESSAGES or time.monotonic() - self._batch_t >= BATCH_S:
+        if self._nbuf >= BATCH_MESSAGES or _monotonic() >= self._due:
             self._hand_over()
 
     def _may_wait(self, t_ns: int) -> bool:
@@ -634,6 +669,7 @@ class Recorder:
                 self._queued - self._sent + n > self._max_queue):
             time.sleep(0.001)
             self._drain()
+            self._read_status()
 
     def log_sample(self, sample: Sample, t_ns: int | None = None) -> None:
         """Record an input sample on ``INPUT_TOPICS[sample.kind]``.
@@ -643,8 +679,16 @@ class Recorder:
             t_ns: the engine tick time at which it was received (default ``sample.t_ns``);
                 ``ReplaySource`` hands the sample back at this time.
         """
-        self.log(INPUT_TOPICS.get(sample.kind, "/input/other"),
-                 sample.t_ns if t_ns is None else t_ns, sample)
+        t_ns = sample.t_ns if t_ns is None else t_ns
+        t_ns = t_ns if type(t_ns) is int else int(t_ns)
+        if self._room < 1 and not self._admit(t_ns, 1, "log_sample()"):
+            return
+        self._batch.append((INPUT_TOPICS.get(sample.kind, "/input/other"), t_ns,
+                            _pack_sample(sample) if type(sample) is Sample else _pack(sample)))
+        self._room -= 1  # _append, inline (this runs for every input sample)
+        self._nbuf += 1
+        if self._nbuf >= BATCH_MESSAGES or _monotonic() >= self._due:
+            self._hand_over()
 
     def flush(self) -> None:
         """Hand the current batch to the writer now (no wait for the disk)."""
@@ -652,7 +696,8 @@ class Recorder:
 
     def _hand_over(self) -> None:
         if self._nbuf:
-            blob, n = _dumps(self._batch, 2), self._nbuf
+            blob = _dumps(self._batch, 2)
+            n = self._nbuf
             self._batch = []
             self._nbuf = 0
             self._queued += n
@@ -661,7 +706,12 @@ class Recorder:
             self._queue.append([memoryview(blob), n, 0])
         if self._queue:
             self._drain()
-        self._batch_t = time.monotonic()
+        now = _monotonic()
+        if now >= self._status_due:  # a system call: not at every batch
+            self._status_due = now + STATUS_S
+            if self._status_poll.poll(0):
+                self._read_status()
+        self._due = now + BATCH_S
 
     def close(self, complete: bool = True, reason: str = "") -> None:
         """Finish the file: ``teleop.end`` record (``complete``), summary, footer; wait.
@@ -674,19 +724,20 @@ class Recorder:
             return
         self._hand_over()
         self._closing = True
+        self._set_room()
         why = reason or ("" if complete else "closed as incomplete by the console")
         self._drain(block=True)
         if not self._error:
             self._control(("E", bool(complete), why, self._overflow + self._after_error))
         with contextlib.suppress(OSError):
             self._proc.stdin.close()  # type: ignore[union-attr]
+        self._read_status(120.0)  # up to the writer's end
         try:
-            self._proc.wait(timeout=120)
+            self._proc.wait(timeout=5 if self._status_eof else 0)
         except subprocess.TimeoutExpired:
             self._proc.kill()
             self._proc.wait()
             self._set_error("the recording writer did not finish within 120 s; killed")
-        self._status_thread.join(timeout=5)
         if self._status.get("error") and not self._error:
             self._set_error(self._status["error"])
         if self._proc.returncode not in (0, None) and not self._error:
@@ -703,6 +754,7 @@ class Recorder:
     @property
     def bytes_written(self) -> int:
         """Bytes on disk in finished chunks (updated at every chunk)."""
+        self._read_status()
         return int(self._status.get("bytes", 0))
 
     @property
@@ -712,6 +764,7 @@ class Recorder:
         Overflow and calls after a failure, plus, once the writer failed or the recorder
         is closed, every queued message the writer did not put in a finished chunk.
         """
+        self._read_status()
         lost = 0
         if self._error or self._closed:
             lost = max(0, self._queued - int(self._status.get("written", 0)))
@@ -720,33 +773,57 @@ class Recorder:
     @property
     def messages_written(self) -> int:
         """Messages in finished chunks so far."""
+        self._read_status()
         return int(self._status.get("written", 0))
 
     @property
     def error(self) -> str:
-        """"" or a clear message (e.g. disk full); after it the file is incomplete."""
+        """"" or a clear message (e.g. disk full); after it the file is incomplete.
+
+        The writer's status is read at hand-overs (every ≈``STATUS_S``), not here: the
+        engine asks every tick."""
         return self._error
 
     def _set_error(self, msg: str) -> None:
         if not self._error:
             self._error = msg
+            self._set_room()
 
-    # -- threads ---------------------------------------------------------------------------
+    def _read_status(self, wait_s: float = 0.0, *, first: bool = False) -> bool:
+        """Take in the writer's status lines (JSON, one per finished chunk) from its pipe.
 
-    def _read_status(self) -> None:
-        out = self._proc.stdout
-        assert out is not None
-        for line in iter(out.readline, b""):
+        In the caller's thread, so no second thread competes with the tick for the GIL.
+        Without ``wait_s`` only what has arrived; else wait up to ``wait_s`` (s) for the
+        first line (``first``) or for the writer's end. True when that came.
+        """
+        deadline = time.monotonic() + wait_s
+        got = False
+        while not self._status_eof:
             try:
-                st = json.loads(line)
-            except ValueError:
+                chunk = os.read(self._out, 65536)
+            except BlockingIOError:
+                left = deadline - time.monotonic()
+                if left <= 0 or (first and got):
+                    return got
+                select.select([self._out], [], [], left)
                 continue
-            self._status = {**self._status, **st}
-            if st.get("error"):
-                self._set_error(st["error"])
-            self._ready.set()
-        self._set_error("" if self._closing else "the recording writer process ended")
-        self._ready.set()
+            except OSError:
+                chunk = b""
+            if not chunk:
+                self._status_eof = True
+                self._set_error("" if self._closing else "the recording writer process ended")
+                break
+            *lines, self._status_buf = (self._status_buf + chunk).split(b"\n")
+            for line in lines:
+                try:
+                    st = json.loads(line)
+                except ValueError:
+                    continue
+                self._status = {**self._status, **st}
+                if st.get("error"):
+                    self._set_error(st["error"])
+                got = True
+        return True
 
 # ---------------------------------------------------------------------------------------
 # Writer process
@@ -1051,17 +1128,28 @@ def _usual_tick_messages(t_ns: int, f: list[float], shapes: tuple, raw_gripper: 
     return out
 
 
+POLL_S = 0.01
+"""The writer process looks for new batches this often (s); it adds to ``BATCH_S``."""
+
+
 class _FrameReader:
-    """Length-prefixed frames from a pipe fd, with a timeout (for time-bounded chunks)."""
+    """Length-prefixed frames from a pipe fd, with a timeout (for time-bounded chunks).
+
+    It reads what has arrived every ``POLL_S`` instead of waiting in ``select``: with a
+    reader waiting, each write of the console's tick would have to wake this process (an
+    interrupt to the other core, ≈40 µs of the tick in a VM); with it asleep, none does.
+    """
 
     def __init__(self, fd: int) -> None:
+        os.set_blocking(fd, False)
         self.fd = fd
         self.buf = b""
         self.pos = 0
         self.eof = False
 
     def next(self, timeout: float) -> Any | None:
-        """The next frame's value; None on timeout or at the end of input."""
+        """The next frame's value; None on timeout (s) or at the end of input."""
+        deadline = time.monotonic() + timeout
         while True:
             buf, pos = self.buf, self.pos
             if len(buf) - pos >= 4:
@@ -1071,10 +1159,14 @@ class _FrameReader:
                     return marshal.loads(buf[pos + 4:pos + 4 + n])
             if self.eof:
                 return None
-            r, _, _ = select.select([self.fd], [], [], max(timeout, 0.0))
-            if not r:
-                return None
-            chunk = os.read(self.fd, 1 << 20)
+            try:
+                chunk = os.read(self.fd, 1 << 20)
+            except BlockingIOError:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                time.sleep(min(POLL_S, left))
+                continue
             if not chunk:
                 self.eof = True
             self.buf = buf[pos:] + chunk
@@ -1090,6 +1182,13 @@ def _writer_main() -> int:  # pragma: no cover - runs in the writer process (tes
     # on a busy machine (bench/recording.py measured ≈1.7 ms -> ≈0.35 ms per hand-over).
     with contextlib.suppress(OSError, AttributeError):
         os.nice(10)
+    # ... and off the last core, which a real-time loop claims (Session.claim_loop_thread):
+    # allowed there, the kernel's fair server would run this process on the loop's core
+    # for milliseconds at a time, ahead of the SCHED_FIFO tick
+    with contextlib.suppress(OSError, AttributeError):
+        cores = sorted(os.sched_getaffinity(0))
+        if len(cores) >= 2:
+            os.sched_setaffinity(0, cores[:-1])
     for sig in ("SIGINT", "SIGHUP", "SIGXFSZ"):
         if hasattr(signal, sig):
             signal.signal(getattr(signal, sig), signal.SIG_IGN)

@@ -4,6 +4,7 @@ kill -9 at random moments, random truncations and bit flips, disk full."""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import os
 import random
@@ -250,8 +251,13 @@ def test_log_tick_writes_the_messages_of_single_logs_byte_for_byte(tmp_path: Pat
     ticks = [_tick(rng, k) for k in range(400)]
     one, ref = Recorder(tmp_path / "one.mcap", metadata={}), Recorder(tmp_path / "ref.mcap",
                                                                       metadata={})
+    touching = set()  # a mutable contact set, changed in place between ticks
     for k, (raw, governed, code, st, vibration, tf) in enumerate(ticks):
         t = 1_000_000_000 + k * 2_000_000
+        if k % 13 > 10:
+            touching.clear()
+            touching.add(("robot", f"object{k}"))
+            st = dataclasses.replace(st, contacts=touching)
         one.log_tick(t, raw, governed, code, st, vibration, tf=tf)
         _log_tick_as_the_engine_did(ref, t, raw, governed, code, st, vibration, tf)
     one.close()
@@ -364,6 +370,42 @@ def test_log_never_blocks_and_overflow_is_counted(tmp_path: Path) -> None:
     r = open_reader(tmp_path / "o.mcap")
     assert r.counts["/robot/wrench"] + rec.dropped == n
     assert int(r.end["dropped"]) == rec.dropped and r.complete
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="Linux only")
+def test_the_writer_process_keeps_off_the_loop_core(tmp_path: Path) -> None:
+    """A real-time loop claims the last core (``Session.claim_loop_thread``): the writer
+    process keeps to the others."""
+    cores = sorted(os.sched_getaffinity(0))
+    rec = Recorder(tmp_path / "a.mcap", metadata={})
+    try:
+        got = os.sched_getaffinity(rec._proc.pid)
+    finally:
+        rec.close()
+    assert got == (set(cores[:-1]) if len(cores) >= 2 else set(cores))
+
+
+def test_recording_resumes_once_the_writer_catches_up(tmp_path: Path) -> None:
+    """After an overflow the queue drains again: what is logged once the writer is back
+    is all in the file (no dropping until the end)."""
+    rec = Recorder(tmp_path / "o.mcap", metadata={}, max_queue=2000, backpressure=False)
+    time.sleep(0.3)
+    os.kill(rec._proc.pid, signal.SIGSTOP)
+    try:
+        for k in range(30_000):
+            rec.log("/robot/wrench", k, {"force": np.ones(3), "torque": np.zeros(3)})
+        lost = rec.dropped
+        assert lost > 0
+    finally:
+        os.kill(rec._proc.pid, signal.SIGCONT)
+    time.sleep(0.5)  # the writer empties the pipe
+    for k in range(30_000, 31_000):
+        rec.log("/robot/wrench", k, {"force": np.ones(3), "torque": np.zeros(3)})
+        time.sleep(0.0002)
+    rec.close()
+    assert rec.dropped == lost
+    times = [m.log_time_ns for m in open_reader(tmp_path / "o.mcap").messages()]
+    assert times[-1000:] == list(range(30_000, 31_000))
 
 
 def test_simulated_time_waits_for_room_instead_of_dropping(tmp_path: Path) -> None:
