@@ -2,26 +2,42 @@
 
 In one run, on the same profile (``profiles/demo-point.toml`` with the endless ``free``
 task, so nothing ends early, and the script looping round a square so the EEF, the
-workspace views and the status rows keep changing):
+workspace views and the status rows keep changing), two arms:
 
 1. **headless**: the engine alone in this process, real-time (``claim_loop_thread`` then
    ``Session.run_realtime``, exactly what ``teleop run --headless --realtime`` does);
 2. **dashboard**: ``create_app(engine="process")`` running on a real pseudo-terminal
    (160×48) in a child process, so Textual renders and writes every frame as it would in
-   a person's terminal, with the engine in its own OS process (§3).
+   a person's terminal, with the engine in its own OS process (§3). While it runs, this
+   process (it reads the terminal) keeps off the engine's core, as the console's own
+   threads and children do.
 
-Each is measured over ``SECONDS`` (default 60) after a warm-up; the figure is missed
-deadlines / ticks. Targets: dashboard ≤ 1 % and ≤ 1.5× headless.
+The arms are interleaved in ``BLOCKS`` (6) blocks each of ``SECONDS / BLOCKS``
+(default 60 s per arm, so 10 s blocks), in ABBA order (H D, D H, H D, …), each block
+after its own warm-up: on a shared machine the other work drifts over minutes, and two
+60 s arms one after the other compared the drift as much as the dashboard. The figure is
+missed deadlines / ticks over all of an arm's blocks; the per-block counts are printed,
+and each arm's misses split by where the missed period's time went (a late wake-up: the
+loop was not run at its deadline, by the OS or, in a VM, the host; a long tick; a long
+``between``: snapshot publish, commands) and
+how many were stalls of ≥ 20 ms (the loop got no CPU at all: other work on the machine).
+Each block also notes the CPU time other processes' real-time tasks kept to the engine's
+core used meanwhile (another session's ``SCHED_FIFO`` loop at the same priority holds the
+core until it sleeps), and the ratio comes with a 90 % interval from drawing the block
+pairs with replacement: at a few tens of misses a minute, in bursts, one run resolves the
+ratio only roughly. Targets: dashboard ≤ 1 % and ≤ 1.5× headless.
 
-3. **e-stop** through the process transport, 50 presses on the dashboard of (2): key to
-   the latch seen in the engine's snapshot, and to ESTOP in the mode panel (≤ 50 ms p99).
+3. **e-stop** through the process transport, 50 presses on the last dashboard block:
+   key to the latch seen in the engine's snapshot, and to ESTOP in the mode panel
+   (≤ 50 ms p99).
 
 4. **first paint**: ``teleop console --profile P --no-record`` on a pseudo-terminal; the
    time from spawn to the first frame showing the dashboard (the footer's keys and the
    panel titles), and to the first engine snapshot on screen. Target ≤ 2 s.
 
 Run: ``.venv/bin/python bench/ui_deadlines.py [SECONDS]``. The machine's load average is
-printed with the figures: on a shared 2-core box other work moves both numbers.
+printed with the figures (at the start and end, and at each block's start): on a shared
+2-core box other work moves both numbers.
 """
 
 from __future__ import annotations
@@ -44,7 +60,10 @@ ROOT = Path(__file__).resolve().parent.parent
 PROFILE = ROOT / "profiles" / "demo-point.toml"
 PY = sys.executable
 WARMUP_S = 3.0
+BLOCKS = 6
 COLS, ROWS = 160, 48
+STALL_US = 20_000.0
+"""A missed period this late (µs) is a stall: the loop got no CPU at all."""
 
 
 SQUARE = [0.35, -0.1, 0.25, 0.55, -0.1, 0.25, 0.55, 0.1, 0.25, 0.35, 0.1, 0.25]
@@ -57,6 +76,11 @@ def profile():
 
     return load_profile(PROFILE, overrides=[
         f"input.script.waypoints={SQUARE}", "input.script.loop=true"]).with_task("free")
+
+
+def _miss(m) -> list[float]:
+    """A ``DeadlineMiss`` as JSON: [late, woke, tick, between] (µs)."""
+    return [m.late_us, m.woke_us, m.tick_us, m.between_us]
 
 
 def headless(seconds: float) -> dict:
@@ -78,12 +102,16 @@ def _headless_loop(seconds: float, out: dict) -> None:
     session.open()
     note = session.claim_loop_thread()
     mark: dict[str, tuple[int, int, float]] = {}
+    misses: list = []
     t0 = time.monotonic()
 
     def until() -> bool:
         now = time.monotonic()
-        if "a" not in mark and now - t0 >= WARMUP_S:
-            mark["a"] = (session.ticks, session.deadline_misses, now)
+        if "a" not in mark:
+            if now - t0 >= WARMUP_S:
+                mark["a"] = (session.ticks, session.deadline_misses, now)
+        elif session.deadline_misses > mark["a"][1] + len(misses):  # at most one a period
+            misses.append(session.misses[-1])
         return now - t0 >= WARMUP_S + seconds
 
     cpu0 = time.thread_time()
@@ -95,6 +123,7 @@ def _headless_loop(seconds: float, out: dict) -> None:
     wall = time.monotonic() - ta
     out.update(scheduling=note, ticks=session.ticks - ticks0,
                misses=session.deadline_misses - miss0, wall_s=wall,
+               list=[_miss(m) for m in misses],
                tick_p99_us=session.tick_percentiles()[1],
                engine_cpu=(time.thread_time() - cpu0) / (time.monotonic() - t0))
 
@@ -105,14 +134,14 @@ def _proc_cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def ui_child(out: str, seconds: float) -> None:
+def ui_child(out: str, seconds: float, estop: bool) -> None:
     """Run the dashboard on this process's terminal; write the figures to ``out``."""
     from console.app import create_app
 
     app = create_app(profile(), engine="process", record=None)
     stats: dict = {}
 
-    def measure() -> None:
+    def measure() -> None:  # started before the app: the console moves it off the engine's core
         t0 = time.monotonic()
         while app.last is None or app.handle is None:
             if time.monotonic() - t0 > 60:
@@ -124,16 +153,26 @@ def ui_child(out: str, seconds: float) -> None:
         pid = app.handle.process.pid
         a, ta, ui0, eng0, polls0 = (app.last, time.monotonic(), time.process_time(),
                                     _proc_cpu_s(pid), app.polls)
-        time.sleep(seconds)
-        b, tb, ui1, eng1, polls1 = (app.last, time.monotonic(), time.process_time(),
+        seen = {m.t_ns: m for m in a.recent_misses}  # before the window
+        misses = {}
+        while True:  # the ring (64) outlasts 50 ms of misses, at most one a period
+            done = time.monotonic() - ta >= seconds
+            snap = app.last
+            misses.update((m.t_ns, m) for m in snap.recent_misses if m.t_ns not in seen)
+            if done:
+                break
+            time.sleep(0.05)
+        b, tb, ui1, eng1, polls1 = (snap, time.monotonic(), time.process_time(),
                                     _proc_cpu_s(pid), app.polls)
         wall = tb - ta
         stats.update(scheduling=next((e.removeprefix("engine: ") for e in b.events
                                       if e.startswith("engine: ")), ""),
                      ticks=b.ticks - a.ticks, misses=b.deadline_misses - a.deadline_misses,
+                     list=[_miss(m) for _, m in sorted(misses.items())],
                      wall_s=wall, tick_p99_us=b.tick_p99_us, ui_cpu=(ui1 - ui0) / wall,
                      engine_cpu=(eng1 - eng0) / wall, refresh_hz=(polls1 - polls0) / wall)
-        stats["estop"] = estops(app)
+        if estop:
+            stats["estop"] = estops(app)
         app.call_from_thread(app.action_quit)
 
     threading.Thread(target=measure, daemon=True).start()
@@ -200,15 +239,23 @@ def _drain(master: int, proc: subprocess.Popen, until=None, timeout: float = 1e9
     return buf, None
 
 
-def dashboard(seconds: float) -> dict:
-    """The dashboard on a real pty (child process) with the engine in its own process."""
+def dashboard(seconds: float, estop: bool = False) -> dict:
+    """The dashboard on a real pty (child process) with the engine in its own process.
+
+    Once the child is spawned (it and the engine it starts keep this thread's cores), this
+    thread, the pty's reader, keeps off the last core, the engine's."""
+    cores = os.sched_getaffinity(0)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "ui.json"
-        proc, master = _pty_spawn([PY, __file__, "--ui-child", str(out), str(seconds)])
+        proc, master = _pty_spawn([PY, __file__, "--ui-child", str(out), str(seconds),
+                                   str(int(estop))])
         try:
+            if len(cores) >= 2:
+                os.sched_setaffinity(0, cores - {max(cores)})
             _drain(master, proc, timeout=seconds + WARMUP_S + 120)
             proc.wait(30)
         finally:
+            os.sched_setaffinity(0, cores)
             if proc.poll() is None:
                 proc.kill()
             os.close(master)
@@ -245,33 +292,184 @@ def first_paint(runs: int = 3) -> list[tuple[float, float]]:
     return out
 
 
+class Neighbours:
+    """Other processes' real-time work on the engine's core, watched from a child process
+    (a thread here would take the GIL from the headless loop).
+
+    Twice a second the child adds up the CPU time used since its last look by every
+    real-time task (``SCHED_FIFO`` / ``SCHED_RR``; kernel threads and this bench's process
+    tree excluded) kept to the engine's core: such a task at the loop's priority holds the
+    core for as long as it runs. ``cpu_s()`` is the running total (s) as of the child's
+    newest line (so a block's share is approximate); a task's time before its first
+    sighting is not counted. The child keeps to the other cores."""
+
+    def __init__(self) -> None:
+        self._proc = subprocess.Popen([PY, __file__, "--neighbours", str(os.getpid())],
+                                      stdout=subprocess.PIPE)
+        os.set_blocking(self._proc.stdout.fileno(), False)
+        self._last = 0.0
+
+    def cpu_s(self) -> float:
+        """The total so far (s), as of the child's newest line."""
+        lines = (self._proc.stdout.read() or b"").split()
+        if lines:
+            self._last = float(lines[-1])
+        return self._last
+
+    def stop(self) -> None:
+        self._proc.kill()
+        self._proc.wait()
+
+
+def watch_neighbours(bench: int) -> None:
+    """The ``Neighbours`` child: print the running total (s) twice a second, forever."""
+    cores = os.sched_getaffinity(0)
+    core = max(cores)
+    if len(cores) >= 2:
+        os.sched_setaffinity(0, cores - {core})
+    tick = os.sysconf("SC_CLK_TCK")
+    prev: dict[str, int] = {}
+    total, t_prev = 0.0, time.monotonic()
+    while True:
+        time.sleep(0.5)
+        now, t = _foreign_rt(str(bench), core), time.monotonic()
+        used = sum(max(0, c - prev[k]) for k, c in now.items() if k in prev) / tick
+        total += min(used, t - t_prev)  # they share one core
+        prev, t_prev = now, t
+        print(f"{total:.3f}", flush=True)
+
+
+def _foreign_rt(bench: str, core: int) -> dict[str, int]:
+    """tid -> utime + stime (clock ticks) of each real-time task of another process tree
+    than ``bench``'s (kernel threads excluded) kept to ``core`` (as real-time loops keep to
+    the last core; one free to use the others mostly runs there, off the loop's way)."""
+    mine, todo = set(), [bench]
+    while todo:
+        pid = todo.pop()
+        mine.add(pid)
+        for tid in _listdir(f"/proc/{pid}/task"):
+            todo.extend(_read(f"/proc/{pid}/task/{tid}/children").split())
+    out = {}
+    for pid in _listdir("/proc"):
+        if not pid.isdigit() or pid in mine:
+            continue
+        for tid in _listdir(f"/proc/{pid}/task"):
+            f = _read(f"/proc/{pid}/task/{tid}/stat").rsplit(")", 1)[-1].split()
+            if len(f) > 38 and f[38] in ("1", "2") and f[1] not in ("0", "2"):  # policy, ppid
+                try:
+                    if os.sched_getaffinity(int(tid)) == {core}:
+                        out[tid] = int(f[11]) + int(f[12])
+                except OSError:
+                    pass
+    return out
+
+
+def _listdir(path: str) -> list[str]:
+    try:
+        return os.listdir(path)
+    except OSError:
+        return []
+
+
+def _read(path: str) -> str:
+    try:
+        return Path(path).read_text()
+    except OSError:
+        return ""
+
+
+def interleaved(seconds: float) -> tuple[list[dict], list[dict], list[str]]:
+    """Both arms in ``BLOCKS`` blocks of ``seconds / BLOCKS`` each, ABBA order; the
+    headless blocks, the dashboard blocks (the last with the e-stop presses), the order.
+    Each block notes the load average at its start and its ``Neighbours`` CPU time."""
+    block_s = seconds / BLOCKS
+    hs, ds, order = [], [], []
+    neighbours = Neighbours()
+    try:
+        for i in range(BLOCKS):
+            for arm in ("H", "D") if i % 2 == 0 else ("D", "H"):
+                load, rt0 = os.getloadavg()[0], neighbours.cpu_s()
+                if arm == "H":
+                    block = headless(block_s)
+                    hs.append(block)
+                else:
+                    block = dashboard(block_s, estop=i == BLOCKS - 1)
+                    ds.append(block)
+                block.update(load=load, rt_s=neighbours.cpu_s() - rt0)
+                order.append(arm)
+    finally:
+        neighbours.stop()
+    return hs, ds, order
+
+
+def _total(blocks: list[dict]) -> dict:
+    """An arm's blocks summed: ticks, misses, their split by cause, the worst lateness."""
+    misses = [m for b in blocks for m in b["list"]]
+    parts = [0, 0, 0]  # where the most of a missed period's time went: wake-up, tick, between
+    for m in misses:
+        parts[max(range(3), key=lambda k: m[1 + k])] += 1
+    return dict(ticks=sum(b["ticks"] for b in blocks), misses=sum(b["misses"] for b in blocks),
+                listed=len(misses), parts=parts,
+                stalls=sum(1 for m in misses if m[0] >= STALL_US),
+                worst_ms=max((m[0] for m in misses), default=0.0) / 1e3,
+                tick_p99_us=max(b["tick_p99_us"] for b in blocks),
+                engine_cpu=sum(b["engine_cpu"] for b in blocks) / len(blocks))
+
+
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == "--ui-child":
-        ui_child(sys.argv[2], float(sys.argv[3]))
+        ui_child(sys.argv[2], float(sys.argv[3]), sys.argv[4] == "1")
+        return
+    if len(sys.argv) > 1 and sys.argv[1] == "--neighbours":
+        watch_neighbours(int(sys.argv[2]))
         return
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
-    load0 = os.getloadavg()[0]
-    h = headless(seconds)
-    d = dashboard(seconds)
+    load0 = os.getloadavg()
+    hs, ds, order = interleaved(seconds)
     paints = first_paint()
-    load1 = os.getloadavg()[0]
+    load1 = os.getloadavg()
+    h, d = _total(hs), _total(ds)
     hp = 100.0 * h["misses"] / max(1, h["ticks"])
     dp = 100.0 * d["misses"] / max(1, d["ticks"])
     ratio = dp / hp if hp > 0 else float("inf") if dp > 0 else 1.0
-    print(f"ui_deadlines: {seconds:.0f} s at 500 Hz each (after {WARMUP_S:.0f} s warm-up), "
-          f"load average {load0:.1f} -> {load1:.1f} on {os.cpu_count()} cores")
-    print(f"  headless : {h['misses']:6d} / {h['ticks']:6d} missed = {hp:5.2f} %   "
-          f"tick p99 {h['tick_p99_us']:.0f} µs   engine cpu {100 * h['engine_cpu']:.0f} %")
-    print(f"  dashboard: {d['misses']:6d} / {d['ticks']:6d} missed = {dp:5.2f} %   "
-          f"tick p99 {d['tick_p99_us']:.0f} µs   engine cpu {100 * d['engine_cpu']:.0f} %   "
-          f"UI cpu {100 * d['ui_cpu']:.0f} % at {d['refresh_hz']:.0f} Hz refresh")
-    print(f"  loop scheduling: headless {h['scheduling'] or 'unchanged'}; dashboard's engine "
-          f"{d.get('scheduling') or '(no longer in the recent events)'}")
-    print(f"  dashboard / headless = {ratio:.2f}x   (targets: ≤ 1 % and ≤ 1.5x)  "
-          f"{'OK' if dp <= 1.0 and ratio <= 1.5 else 'MISSED'}")
+    print(f"ui_deadlines: {seconds:.0f} s at 500 Hz per arm in {BLOCKS} interleaved blocks of "
+          f"{seconds / BLOCKS:.0f} s (each after {WARMUP_S:.0f} s warm-up), load average "
+          f"{load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} -> {load1[0]:.2f} {load1[1]:.2f} "
+          f"{load1[2]:.2f} on {os.cpu_count()} cores")
+    ui_cpu = sum(b["ui_cpu"] for b in ds) / len(ds)
+    refresh = sum(b["refresh_hz"] for b in ds) / len(ds)
+    for name, t, pct, extra in (
+            ("headless ", h, hp, ""),
+            ("dashboard", d, dp, f"   UI cpu {100 * ui_cpu:.0f} % at {refresh:.0f} Hz refresh")):
+        print(f"  {name}: {t['misses']:6d} / {t['ticks']:6d} missed = {pct:5.2f} %   "
+              f"tick p99 {t['tick_p99_us']:.0f} µs   engine cpu {100 * t['engine_cpu']:.0f} %"
+              f"{extra}")
+        print(f"             misses by where the period went: late wake-up {t['parts'][0]}, "
+              f"long tick {t['parts'][1]}, long between {t['parts'][2]}; stalls ≥ "
+              f"{STALL_US / 1e3:.0f} ms {t['stalls']}; worst {t['worst_ms']:.1f} ms late"
+              + (f"  ({t['listed']} of {t['misses']} listed)" if t["listed"] != t["misses"]
+                 else ""))
+    blocks = "  ".join(f"{a}{n}:{b['misses']}@{b['load']:.1f}" + (
+        f"+rt{b['rt_s']:.1f}s" if b["rt_s"] >= 0.05 else "") for a, n, b in _in_order(
+        order, hs, ds))
+    print(f"  blocks in run order (arm block: misses @ load average [+ CPU s of other "
+          f"processes' real-time tasks on the engine's core]): {blocks}")
+    clean = [[b for b in arm if b["rt_s"] < 0.05] for arm in (hs, ds)]
+    if len(clean[0]) < BLOCKS or len(clean[1]) < BLOCKS:
+        ch, cd = (_total(c) if c else None for c in clean)
+        print("  blocks without such a neighbour only: " + ", ".join(
+            f"{name} {t['misses']} / {t['ticks']} ({len(c)} blocks)" if t else f"{name} none"
+            for name, t, c in (("headless", ch, clean[0]), ("dashboard", cd, clean[1]))))
+    print(f"  loop scheduling: headless {hs[-1]['scheduling'] or 'unchanged'}; dashboard's "
+          f"engine {ds[-1].get('scheduling') or '(no longer in the recent events)'}")
     import numpy as np
 
-    est = np.array(d["estop"]) * 1e3
+    lo, hi = _ratio_interval(hs, ds)
+    print(f"  dashboard / headless = {ratio:.2f}x   (targets: ≤ 1 % and ≤ 1.5x)  "
+          f"{'OK' if dp <= 1.0 and ratio <= 1.5 else 'MISSED'};  90 % interval over the "
+          f"block pairs {lo:.2f}-{hi:.2f}x")
+
+    est = np.array(ds[-1]["estop"]) * 1e3
     print(f"  e-stop over the process transport ({len(est)} presses): key -> latch in a "
           f"snapshot p50 {np.median(est[:, 0]):.1f} ms, p99 {np.percentile(est[:, 0], 99):.1f} ms"
           f"; key -> on screen p50 {np.median(est[:, 1]):.1f} ms, p99 "
@@ -282,6 +480,31 @@ def main() -> None:
           f"(runs: {', '.join(f'{x:.2f}' for x in firsts)}); first engine snapshot on screen "
           f"median {snaps[len(snaps) // 2]:.2f} s   (target ≤ 2 s)  "
           f"{'OK' if firsts[len(firsts) // 2] <= 2.0 else 'MISSED'}")
+
+
+def _ratio_interval(hs: list[dict], ds: list[dict], draws: int = 4000) -> tuple[float, float]:
+    """5th and 95th percentiles of the dashboard / headless miss-rate ratio over the block
+    pairs (the i-th block of each arm ran next to each other) drawn with replacement: how
+    far a run of this length can resolve the ratio (misses are few and come in bursts)."""
+    import numpy as np
+
+    m = np.array([[h["misses"], d["misses"]] for h, d in zip(hs, ds, strict=True)], float)
+    t = np.array([[h["ticks"], d["ticks"]] for h, d in zip(hs, ds, strict=True)], float)
+    pick = np.random.default_rng(0).integers(0, len(m), (draws, len(m)))
+    rates = m[pick].sum(1) / t[pick].sum(1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(rates[:, 0] > 0, rates[:, 1] / rates[:, 0],
+                         np.where(rates[:, 1] > 0, np.inf, 1.0))
+    lo, hi = np.percentile(ratio, [5, 95], method="inverted_cdf")
+    return float(lo), float(hi)
+
+
+def _in_order(order: list[str], hs: list[dict], ds: list[dict]):
+    """(arm, its block number from 1, the block) in the order the blocks ran."""
+    seen = {"H": 0, "D": 0}
+    for arm in order:
+        seen[arm] += 1
+        yield arm, seen[arm], (hs if arm == "H" else ds)[seen[arm] - 1]
 
 
 if __name__ == "__main__":

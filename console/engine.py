@@ -26,7 +26,7 @@ import struct
 import threading
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -41,6 +41,7 @@ from console.profiles import PluginSpec, Profile, user_dir
 from console.safety import Governor
 from console.types import (
     Command,
+    DeadlineMiss,
     ModeEvent,
     RobotState,
     SafetyStatus,
@@ -53,6 +54,8 @@ from console.types import (
 
 RING = 1 << 17
 """Tick durations kept for the percentiles (≈ 4.4 min at 500 Hz)."""
+MISS_RING = 64
+"""Missed deadlines kept with their timing (``Session.misses``, ``Snapshot.recent_misses``)."""
 SHARED_HANG_FLOOR_S = 0.25
 """Engines sharing their process (headless, inline) call a plugin hung only past this:
 there the GIL and the host delay calls by more than a real-time deadline."""
@@ -140,6 +143,7 @@ class Session:
         self.safety_events: collections.Counter[str] = collections.Counter()
         self.tick_ns = np.zeros(RING, dtype=np.int64)
         self.deadline_misses = 0
+        self.misses: collections.deque[DeadlineMiss] = collections.deque(maxlen=MISS_RING)
         self.stage_ns: dict[str, int] | None = (
             dict.fromkeys(("inputs", "fsm", "mapper", "governor", "backend", "task", "record"),
                           0) if stage_timing else None)
@@ -501,6 +505,7 @@ class Session:
                         (view.goals.items() if view else ())),
             sources=tuple(h for h in health if h is not None),
             tick_p99_us=self._recent_p99(), deadline_misses=self.deadline_misses,
+            recent_misses=tuple(self.misses),
             ticks=self.ticks, trial=self.trial, trial_running=self.trial_running,
             results=tuple(self.results), events=tuple(self.events),
             recording=str(self.record_path or ""),
@@ -586,7 +591,7 @@ class Session:
                 self.tick(self.ticks * self.period_ns)
         self.stop_trial()
 
-    def claim_loop_thread(self) -> str:
+    def claim_loop_thread(self, *, alone: bool = False) -> str:
         """Give the calling thread a real-time loop's scheduling; say what it got.
 
         The thread keeps to the last CPU core (other processes, the UI's included, keep to
@@ -594,13 +599,20 @@ class Session:
         ros2_control's controller manager does, so a wake-up at the deadline preempts
         whatever else the core runs. Without the privilege (``CAP_SYS_NICE`` or an
         ``rtprio`` limit) the loop keeps normal scheduling and the note says so; it is also
-        added to the session's events. Linux only; elsewhere nothing changes.
+        added to the session's events. With ``alone`` (the process engine) every other
+        thread of this process and of its child processes (the recording's writer, native
+        library threads) moves to the remaining cores first, so the loop has its core to
+        itself. Linux only; elsewhere nothing changes.
         """
         notes = []
         cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
         if len(cores) >= 2:
+            if alone:
+                move_tasks(set(cores[:-1]), spare={threading.get_native_id()})
             os.sched_setaffinity(0, {cores[-1]})  # this thread only (Linux)
-            notes.append(f"loop on core {cores[-1]}")
+            notes.append(f"loop on core {cores[-1]}" + (
+                f" alone (its process's other threads and children on {cores[:-1]})"
+                if alone else ""))
         prio = int(self.profile.engine["rt_priority"])
         if prio and hasattr(os, "sched_setscheduler"):
             try:
@@ -616,22 +628,54 @@ class Session:
 
     def run_realtime(self, until: Callable[[], bool], *,
                      between: Callable[[], None] | None = None) -> None:
-        """Tick on absolute deadlines until ``until()``; ``between()`` runs after each tick."""
+        """Tick on absolute deadlines until ``until()``; ``between()`` runs after each tick.
+
+        A period that ends past its deadline counts in ``deadline_misses`` and is kept, with
+        where its time went, in ``misses``."""
         t0 = time.monotonic_ns()
         k = 0
         while not until():
-            deadline = t0 + (k + 1) * self.period_ns
-            self.tick(time.monotonic_ns())
+            start = t0 + k * self.period_ns
+            deadline = start + self.period_ns
+            t_tick = time.monotonic_ns()
+            self.tick(t_tick)
+            t_between = time.monotonic_ns()
             if between is not None:
                 between()
             k += 1
             now = time.monotonic_ns()
             if now > deadline:
                 self.deadline_misses += 1
+                self.misses.append(DeadlineMiss(now, (now - deadline) / 1e3,
+                                                (t_tick - start) / 1e3,
+                                                (t_between - t_tick) / 1e3,
+                                                (now - t_between) / 1e3))
                 behind = (now - deadline) // self.period_ns
                 k += int(behind)  # skip the periods already lost; never burst to catch up
             else:
                 time.sleep((deadline - now) / 1e9)
+
+
+def move_tasks(cores: set[int], *, spare: Collection[int] = ()) -> None:
+    """Put every thread of this process and of its descendant processes on ``cores``.
+
+    ``spare``: thread or process ids left as they are (a spared process's descendants
+    too). Linux (``/proc``); tasks that exit meanwhile or refuse are skipped.
+    """
+    todo = [os.getpid()]
+    while todo:
+        pid = todo.pop()
+        try:
+            tids = [int(t) for t in os.listdir(f"/proc/{pid}/task")]
+        except OSError:
+            continue
+        for tid in tids:
+            if tid not in spare:
+                with contextlib.suppress(OSError):
+                    os.sched_setaffinity(tid, cores)
+            with contextlib.suppress(OSError):
+                kids = Path(f"/proc/{pid}/task/{tid}/children").read_text().split()
+                todo.extend(k for k in map(int, kids) if k not in spare)
 
 
 def run_headless(profile: Profile, *, seed: int | None = None, task: str | None = None,
@@ -691,10 +735,10 @@ def _serve(session: Session, commands: Callable[[], OperatorCommand | None],
     backend's viewer (synced at the snapshot rate) when asked for.
 
     With ``own_core`` the loop's thread claims real-time scheduling
-    (``Session.claim_loop_thread``: the last core, ``SCHED_FIFO`` where permitted) once
-    every helper has started — the recording's writer process, the viewer's thread —
-    because new threads and processes inherit their creator's core and policy, and those
-    belong elsewhere.
+    (``Session.claim_loop_thread(alone=True)``: the last core to itself, ``SCHED_FIFO``
+    where permitted) once every helper has started — the recording's writer process, the
+    viewer's thread — because new threads and processes inherit their creator's core and
+    policy, and those belong elsewhere (the claim moves them there).
     """
     every = max(1, int(round(1.0 / (session.profile.engine["snapshot_hz"] * session.period_s))))
     quit_flag = [False]
@@ -728,7 +772,7 @@ def _serve(session: Session, commands: Callable[[], OperatorCommand | None],
                 session.events.append(f"viewer: {exc}")
         publish(session.snapshot())
         if own_core:
-            session.claim_loop_thread()
+            session.claim_loop_thread(alone=True)
         session.run_realtime(until=lambda: quit_flag[0] or not keep_going(), between=between)
         publish(session.snapshot())
     finally:

@@ -321,6 +321,27 @@ class SafetyStatus:
 
 
 @dataclass(frozen=True, slots=True)
+class DeadlineMiss:
+    """One real-time period that ended past its deadline, split into where its time went.
+
+    Attributes:
+        t_ns: ``time.monotonic_ns()`` when the period's work ended (the system-wide
+            monotonic clock, comparable with other processes' timestamps).
+        late_us: how far past the deadline it ended (µs).
+        woke_us: how late after the period's start the tick began (µs): a late wake-up
+            (the OS, or the previous period's overrun).
+        tick_us: the tick's own cost (µs). between_us: the work after it (µs): snapshot
+            publish, operator commands.
+    """
+
+    t_ns: int
+    late_us: float
+    woke_us: float
+    tick_us: float
+    between_us: float
+
+
+@dataclass(frozen=True, slots=True)
 class Feedback:
     """What a feedback sink rendered: per-axis vibration frequency (Hz) for x, y, z of ``B``."""
 
@@ -340,6 +361,7 @@ class Snapshot:
         objects: object positions (m). goals: goal areas ``[x, y, z, r]``.
         sources: per-source health. tick_p99_us: recent tick p99 (µs).
         deadline_misses: missed deadlines so far. ticks: ticks so far.
+        recent_misses: the newest missed deadlines, oldest first (``DeadlineMiss``).
         trial: trial number (0 before the first). trial_running: a trial is in progress.
         results: finished trials of this session, in order, with their scale label.
         events: the newest safety / mode events (text, newest last).
@@ -363,6 +385,7 @@ class Snapshot:
     sources: tuple[SourceHealth, ...] = ()
     tick_p99_us: float = 0.0
     deadline_misses: int = 0
+    recent_misses: tuple[DeadlineMiss, ...] = ()
     ticks: int = 0
     trial: int = 0
     trial_running: bool = False

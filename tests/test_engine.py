@@ -323,6 +323,65 @@ def test_the_process_engine_reports_its_loop_scheduling():
         handle.close()
 
 
+def _tasks(pid: int) -> dict[int, set[int]]:
+    """Every thread of ``pid`` and of its descendant processes: tid -> CPU affinity."""
+    out, todo = {}, [pid]
+    while todo:
+        p = todo.pop()
+        for tid in map(int, os.listdir(f"/proc/{p}/task")):
+            out[tid] = os.sched_getaffinity(tid)
+            todo.extend(map(int, Path(f"/proc/{p}/task/{tid}/children").read_text().split()))
+    return out
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two cores")
+def test_the_process_engines_loop_has_its_core_to_itself(tmp_path):
+    last = max(os.sched_getaffinity(0))
+    handle = start_engine(load_profile(DEMO), transport="process", record=tmp_path / "a.mcap")
+    try:
+        assert _wait(lambda: (s := handle.latest()) and any(
+            e.startswith("engine: ") for e in s.events), 20.0), handle.error()
+        pid = handle.process.pid
+        tasks = _tasks(pid)
+        writer = set(tasks) - set(map(int, os.listdir(f"/proc/{pid}/task")))
+        assert writer, "the recording's writer process is a child of the engine"
+        assert tasks.pop(pid) == {last}  # the loop: the engine process's main thread
+        assert tasks and all(last not in cores for cores in tasks.values()), tasks
+    finally:
+        handle.close()
+
+
+def test_missed_deadlines_are_kept_with_where_their_time_went():
+    from console.engine import MISS_RING
+
+    session = Session(load_profile(DEMO), realtime=True)
+    session.open()
+    slow = {10: 0.006, 20: 0.004}  # between() overruns at these ticks (s)
+    try:
+        session.run_realtime(lambda: session.ticks >= 30,
+                             between=lambda: time.sleep(slow.get(session.ticks, 0.0)))
+        overruns = [m for m in session.misses if m.between_us >= 4000]  # (+ host stalls)
+        assert len(overruns) >= 2 and any(m.between_us >= 6000 for m in overruns)
+        assert max(m.late_us for m in overruns) >= 6000 - session.period_s * 1e6
+        assert len(session.misses) == session.deadline_misses  # fewer than the ring holds
+        period_us = session.period_s * 1e6
+        times = [m.t_ns for m in session.misses]
+        assert times == sorted(set(times))
+        for m in session.misses:  # the period's start to its end, less one period
+            assert m.late_us > 0
+            assert m.woke_us + m.tick_us + m.between_us - period_us == pytest.approx(
+                m.late_us, abs=1e-3)
+        assert session.snapshot().recent_misses == tuple(session.misses)
+        n = session.deadline_misses  # every period late: the ring keeps the newest
+        session.run_realtime(lambda: session.ticks >= 30 + MISS_RING + 10,
+                             between=lambda: time.sleep(0.0025))
+        assert session.deadline_misses >= n + MISS_RING + 10
+        assert len(session.misses) == MISS_RING
+        assert session.misses[-1].t_ns > overruns[-1].t_ns
+    finally:
+        session.close()
+
+
 def test_task_view_on_console_keeps_every_field():
     from dataclasses import fields, replace
 

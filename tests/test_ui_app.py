@@ -7,6 +7,7 @@ panels and keys, ``process`` (its own OS process) for the kill and quit tests.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import os
 import signal
 import socket
@@ -66,6 +67,31 @@ def panel_text(app, panel_id: str) -> str:
     region = widget.region
     lines = screen_text(app).splitlines()[region.y: region.y + region.height]
     return "\n".join(line[region.x: region.x + region.width] for line in lines)
+
+
+def _tasks(pid: int, spare: int | None = None) -> dict[int, set[int]]:
+    """Every thread of ``pid`` and of its descendants but ``spare``'s: tid -> CPU affinity."""
+    out, todo = {}, [pid]
+    while todo:
+        p = todo.pop()
+        for tid in map(int, os.listdir(f"/proc/{p}/task")):
+            with contextlib.suppress(OSError):  # a thread that ended meanwhile
+                out[tid] = os.sched_getaffinity(tid)
+                kids = Path(f"/proc/{p}/task/{tid}/children").read_text().split()
+                todo.extend(k for k in map(int, kids) if k != spare)
+    return out
+
+
+@pytest.fixture(autouse=True)
+def restore_affinity():
+    """This process's threads and children get their CPU affinity back after each test: a
+    console on a process engine moves them all off the engine's core (``attach``), and the
+    next console would inherit that."""
+    before = _tasks(os.getpid())
+    yield
+    for tid, cores in before.items():
+        with contextlib.suppress(OSError):
+            os.sched_setaffinity(tid, cores)
 
 
 async def started(pilot, timeout: float = 5.0) -> None:
@@ -396,6 +422,38 @@ async def test_quit_while_recording_asks_then_closes_the_engine(tmp_path):
         await press(pilot, "q", "y")
         await until(pilot, lambda: not proc.is_alive(), 5.0, "the engine process to end")
     assert app.return_code == 0 and proc.exitcode == 0
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two cores")
+async def test_the_console_keeps_its_threads_and_children_off_the_engines_core():
+    last = max(os.sched_getaffinity(0))
+    gate = threading.Event()
+    early = threading.Thread(target=gate.wait, daemon=True)  # started before the console
+    early.start()
+    app = create_app(DEMO, engine="process")
+    claimed = lambda: app.last is not None and any(  # noqa: E731
+        e.startswith("engine: loop on core") for e in app.last.events)
+    try:
+        async with app.run_test(size=(100, 30)) as pilot:
+            for switch in (False, True):  # the first engine, then the one after a switch
+                if switch:
+                    old = app.handle
+                    app.switch_to(DEMO)
+                    await until(pilot, lambda old=old: app.handle not in (None, old), 10.0,
+                                "the new engine")
+                await until(pilot, claimed, 15.0, "the engine's loop to claim its core")
+                engine = app.handle.process.pid
+                ours = _tasks(os.getpid(), spare=engine)
+                assert early.native_id in ours and len(ours) > 2
+                assert all(last not in cores for cores in ours.values()), ours
+                theirs = _tasks(engine)
+                assert theirs.pop(engine) == {last}, "the loop keeps the last core"
+                assert all(last not in cores for cores in theirs.values()), theirs
+            await press(pilot, "q")
+            await pilot.pause(0.2)
+    finally:
+        gate.set()
+    assert app.return_code == 0
 
 
 PEER_PLUGIN = '''

@@ -15,6 +15,7 @@ the mode panel shows STALE_INPUT (from the governor's status).
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import os
 import time
 from datetime import datetime
@@ -117,6 +118,8 @@ class TeleopApp(App[int]):
         """Dashboard refreshes so far (one per poll of the engine)."""
         self.dashboard = Dashboard(id="dashboard")
         self._niced = False
+        self._cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+        """The console's cores when it started (an engine process is spawned on them)."""
         if self.transport == "process":
             # multiprocessing's resource tracker is spawned with our stderr's descriptor;
             # start it now, before Textual replaces stdio (else every spawn fails later).
@@ -170,6 +173,9 @@ class TeleopApp(App[int]):
         from console.engine import start_engine
 
         assert self.profile is not None
+        if self._cores:  # this worker thread; the engine process inherits the console's cores
+            with contextlib.suppress(OSError):
+                os.sched_setaffinity(0, self._cores)
         try:
             kwargs: dict[str, Any] = {}
             if self.viewer:
@@ -189,17 +195,21 @@ class TeleopApp(App[int]):
         """Start reading from ``handle``; the UI yields the CPU to an engine process."""
         self.handle = handle
         self.engine_state = self.dashboard.engine = "running"
-        if self.transport == "process" and not self._niced:
-            # Drawing must never cost the 500 Hz loop a deadline (DESIGN §3): the engine
-            # process is already spawned at the normal priority; the UI steps back.
-            self._niced = True
-            try:
+        if self.transport != "process":
+            return
+        # Drawing must never cost the 500 Hz loop a deadline (DESIGN §3): the engine process
+        # is already spawned at the normal priority on the console's cores; the UI steps
+        # back, and every thread and child process of it (Textual's writer and input
+        # threads, workers, multiprocessing's helpers) leaves the engine's core.
+        from console.engine import move_tasks
+
+        with contextlib.suppress(OSError, AttributeError):
+            if not self._niced:
+                self._niced = True
                 os.nice(UI_NICENESS)
-                cores = sorted(os.sched_getaffinity(0))
-                if len(cores) >= 2:  # the engine process took the last core
-                    os.sched_setaffinity(0, set(cores[:-1]))
-            except (OSError, AttributeError):
-                pass  # not allowed here: the UI keeps its priority and cores
+            if len(self._cores) >= 2:  # the engine's loop takes the last core
+                engine = getattr(getattr(handle, "process", None), "pid", None)
+                move_tasks(set(self._cores[:-1]), spare={engine} if engine else ())
 
     def show_problems(self, problems: list[str]) -> None:
         """The profile is invalid: list the problems; nothing runs."""
