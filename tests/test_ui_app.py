@@ -84,14 +84,20 @@ def _tasks(pid: int, spare: int | None = None) -> dict[int, set[int]]:
 
 @pytest.fixture(autouse=True)
 def restore_affinity():
-    """This process's threads and children get their CPU affinity back after each test: a
-    console on a process engine moves them all off the engine's core (``attach``), and the
-    next console would inherit that."""
+    """This process's threads and children get their CPU affinity back after each test, and
+    this thread its niceness: a console on a process engine moves them all off the engine's
+    core and nices its own thread by ``UI_NICENESS`` (``attach``); the next console would
+    inherit both (an inline engine's thread at nice 15–19 can lose its core to any other
+    task for tens of milliseconds: the likely cause of one 124 ms e-stop press, once, in a
+    full run)."""
     before = _tasks(os.getpid())
+    nice = os.getpriority(os.PRIO_PROCESS, 0)  # this thread (Linux)
     yield
     for tid, cores in before.items():
         with contextlib.suppress(OSError):
             os.sched_setaffinity(tid, cores)
+    with contextlib.suppress(OSError):  # lowering it needs the privilege
+        os.setpriority(os.PRIO_PROCESS, 0, nice)
 
 
 async def started(pilot, timeout: float = 5.0) -> None:
