@@ -202,10 +202,8 @@ def ik_step(jac: np.ndarray, twist: np.ndarray, q: np.ndarray, dt: float,
     # joints: cheaper than NumPy and than generator expressions)
     bounds = params._bounds
     qd_list = qd.tolist()
-    if len(qd_list) != len(bounds):
-        raise ValueError(f"ik_step: {len(qd_list)} joints, limits for {len(bounds)}")
     ratio = 0.0
-    for v, (_, _, inv) in zip(qd_list, bounds, strict=True):
+    for v, (_, _, inv) in zip(qd_list, bounds, strict=True):  # ValueError: joint count
         r = abs(v) * inv
         if r > ratio:
             ratio = r

@@ -281,7 +281,8 @@ def test_shortcuts_change_nothing(monkeypatch) -> None:
         state = RobotState(0, q, np.zeros(6), eef, np.zeros(6), u @ np.diag(sig) @ v.T,
                            np.zeros(3), np.zeros(3), 0.0)
         twist = rng.normal(0, 0.3, 6) * rng.choice([0.1, 1.0, 5.0])
-        fast.reset_motion(), full.reset_motion()
+        fast.reset_motion()
+        full.reset_motion()
         out_fast, st_fast = fast.govern(twist, state, DT)
         with monkeypatch.context() as m:
             m.setattr("console.safety.is_positive_definite", lambda a: False)
