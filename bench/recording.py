@@ -22,8 +22,8 @@ a 2-core machine it competes with the engine, so it is compared with the tick's 
 time), the file size per minute of session and the load average. A paced part then ticks
 at 500 Hz with and without recording.
 
-Conditions, in turn: ``off`` (no recording), ``engine`` (the engine's ``_log_tick`` as it
-is: one ``Recorder.log_tick`` record per tick, plus ``log_sample`` for the inputs), ``off``
+Conditions, in turn: ``off`` (no recording), ``engine`` (the engine's recording calls as
+they are: one ``Recorder.log_tick`` per tick, plus ``log_sample`` for the inputs), ``off``
 again, ``timed`` (as ``engine``, with the recorder's calls timed; only for the CPU spent in
 them, so the clock's own cost stays out of the overhead).
 

@@ -439,10 +439,12 @@ class Session:
         if st is not None:
             t6 = time.perf_counter_ns()
             st["task"] += t6 - t5
-        if self.recorder is not None:
-            self._log_tick(cmd, governed, new_state, now_ns)
-            if self.recorder.error and Status.PLUGIN_FAULT not in self.governor.latched:
-                self._fault(f"recording failed: {self.recorder.error}")  # hold the robot
+        rec = self.recorder
+        if rec is not None:  # the per-tick channels as one record; /tf every 10th tick
+            rec.log_tick(now_ns, cmd, governed, self.safety.code, new_state,
+                         self.vibration if self.sinks else None, self.ticks % 10 == 0)
+            if rec.error and Status.PLUGIN_FAULT not in self.governor.latched:
+                self._fault(f"recording failed: {rec.error}")  # hold the robot
             if st is not None:
                 st["record"] += time.perf_counter_ns() - t6
         self.tick_ns[self.ticks % RING] = time.perf_counter_ns() - t_start
@@ -656,12 +658,6 @@ class Session:
         truth = s.values.get("truth")
         if truth is not None:
             self.recorder.log("/operator/truth", s.t_ns, {"position": truth})
-
-    def _log_tick(self, raw: Command, governed: Command, st: RobotState, now_ns: int) -> None:
-        """The per-tick channels as one record (the writer process splits it and builds the
-        JSON and the Foxglove messages, off the tick); ``/tf`` every 10th tick."""
-        self.recorder.log_tick(now_ns, raw, governed, self.safety.code._name_, st,
-                               self.vibration if self.sinks else None, self.ticks % 10 == 0)
 
     # ------------------------------------------------------------------ loops
 

@@ -9,25 +9,30 @@ calibration).
 How writing stays off the tick (measured in ``bench/recording.py``):
 
 - ``Recorder.log`` only packs the payload into fresh builtin values (arrays -> raw bytes,
-  no float formatting) and appends that record to a batch; the engine's per-tick channels
-  (commands, joints, EEF, tf, wrench, vibration) go as **one** ``Recorder.log_tick``
-  record: the tick's float64 arrays as one bytes string and a few scalars (≈1.5 µs with
-  warm caches, ≈3 µs in the loop, where the physics step leaves them cold). A batch
-  (≤ 512 messages or 50 ms) is marshalled in one call, goes into a bounded queue
-  (``max_queue`` messages in flight; overflow is counted in ``dropped``, never silent,
-  and the queue drains again once the writer catches up) and from there, in one
-  ``writev``, into a non-blocking pipe to a **writer process** (this file run as a
-  script), written from ``log`` itself when the pipe has room (≈0.1 ms per 512-message
-  batch). No thread: the writer's status lines are read at hand-overs, so nothing
-  competes with the tick for the GIL.
+  no float formatting) and appends that record to a batch. The engine's per-tick channels
+  (commands, joints, EEF, tf, wrench, vibration) go through ``Recorder.log_tick``, which
+  does as little as it can in the tick (≈3 µs in the loop, where the physics step
+  leaves the caches cold): one check of the seven arrays' dtypes, one ``bytes.join`` of
+  their data into the batch, five scalars appended as they are to one flat list; what
+  seldom changes (the arrays' shapes, the contact names, the status code) only when it
+  changes. At the hand-over the scalars' types are checked once for the batch (NumPy
+  scalars are packed as ``log`` packs them), the batch is marshalled in one call and
+  goes with the arrays' bytes into a bounded queue (``max_queue`` messages in flight;
+  overflow is counted in ``dropped``, never silent, and the queue drains again once the
+  writer catches up) and from there, in one ``writev``, into a non-blocking pipe to a
+  **writer process** (this file run as a script), written from the log calls themselves
+  when the pipe has room (≈0.1 ms per 2048-message batch). The log calls look at the
+  wall clock only every ``CHECK_NS`` of log time. No thread: the writer's status lines
+  are read at hand-overs, so nothing competes with the tick for the GIL.
 - The writer process runs at nice 10 (it has a queue, the tick has deadlines) and off the
   last core, which a real-time loop claims (``Session.claim_loop_thread``); it reads its
   pipe every ``POLL_S`` instead of waiting on it, so the tick's writes wake nobody (a
   wake-up is an interrupt to the other core, ≈40 µs of the tick in a VM).
-- The writer process splits ``log_tick`` records into the channels' messages and builds
-  the JSON (orjson: ≈25 ns per float against ≈450 ns for the standard library) and the
-  Foxglove messages; MCAP framing and zstd run there too, on the other core. The
-  ``mcap`` writer's own per-message cost (≈4 µs) is most of what is left.
+- The writer process splits each batch back into the channels' messages, in the order
+  they were logged (``TickStream``), and builds the JSON (orjson: ≈25 ns per float
+  against ≈450 ns for the standard library) and the Foxglove messages; MCAP framing and
+  zstd run there too, on the other core. The ``mcap`` writer's own per-message cost
+  (≈4 µs) is most of what is left.
 - The writer closes a chunk every ``chunk_seconds`` (0.5 s) as well as at 1 MiB, so a
   ``kill -9`` of both processes loses at most ≈0.5 s; if only the console process dies,
   the writer sees end-of-input, records ``teleop.end`` with ``complete = false`` and
@@ -221,6 +226,7 @@ _INPUT_SET = frozenset(t for t in CHANNELS if t.startswith("/input/"))
 
 _ND = None if _WRITER_PROCESS else np.ndarray
 _F8 = None if _WRITER_PROCESS else np.dtype(np.float64)
+_F8S = (_F8,) * 7
 _PLAIN = (float, int, str, bool)
 
 
@@ -277,6 +283,34 @@ def _pack(v: Any) -> Any:
     return ("p", pickle.dumps(v))
 
 
+_TICK_FIELDS = 5
+"""A log_tick's scalars in a batch: t_ns, raw gripper, reanchor, governed gripper, gripper
+opening."""
+_SHAPES, _CONTACTS, _CODE, _EXTRAS = "#shapes", "#contacts", "#code", "#extras"
+"""Tags of batch records: the tick arrays' shapes, the contact names and the status code
+from this tick on (sent when they change), a tick's vibration and /tf objects."""
+_SCALARS = frozenset({int, float, bool, str, type(None)})
+
+
+def _packed_ticks(ticks: list) -> list:
+    """Tick scalars as ``log`` would pack them (NumPy scalars and the like)."""
+    out = list(ticks)
+    for i, x in enumerate(out):
+        if type(x) not in _SCALARS:
+            out[i] = _pack(x) if i % _TICK_FIELDS else int(x)
+    return out
+
+
+def _tick_messages(vibration: Any, tf: bool) -> int:
+    """Messages of one ``log_tick``: five, with vibration and /tf when given."""
+    return 5 + (vibration is not None) + (1 if tf else 0)
+
+
+def _code_name(code: Any) -> str:
+    """A status code as recorded: its name."""
+    return code if type(code) is str else code.name if isinstance(code, enum.Enum) else str(code)
+
+
 def _contact_names(contacts: frozenset[tuple[str, str]]) -> list[str]:
     """``{("robot", "object")}`` -> ``["robot-object"]``, sorted."""
     return sorted(map("-".join, contacts)) if contacts else []
@@ -301,14 +335,21 @@ def _pack_sample(s: Sample) -> tuple:
 # Recorder (console process)
 # ---------------------------------------------------------------------------------------
 
-_FRAME = struct.Struct("<I")
+_FRAME = struct.Struct("<II")
+"""A frame's header: bytes of its marshalled value, then bytes of its float64 data."""
 _dumps = marshal.dumps
 _monotonic = time.monotonic
 BATCH_S = 0.05
 """A batch goes to the writer at least this often (s): each hand-over costs the tick
-≈0.1 ms here, and this delay adds to the ≤ ``chunk_seconds`` a ``kill -9`` loses."""
-BATCH_MESSAGES = 512
-"""... or as soon as it holds this many messages."""
+≈50 µs at 500 Hz here, and this delay adds to the ≤ ``chunk_seconds`` a ``kill -9``
+loses."""
+BATCH_MESSAGES = 2048
+"""... or as soon as it holds this many messages (a hand-over costs the tick ≈30 µs plus
+≈0.15 µs per message here: in simulated-time runs, larger batches cost less per tick)."""
+CHECK_NS = 10_000_000
+"""The log calls look at the wall clock (for ``BATCH_S``) once per this much log time (ns)
+and whenever ``_admit`` runs (at least every ``BATCH_MESSAGES``, and at every call
+while the queue is full)."""
 STATUS_S = 0.2
 """The writer's status (bytes and messages written, an error) is read this often (s)."""
 
@@ -372,14 +413,21 @@ class Recorder:
                  attachments: Mapping[str, tuple[str, bytes]] | None = None,
                  chunk_seconds: float = 0.5, max_queue: int = 20000,
                  backpressure: bool | None = None) -> None:
-        # what log_tick touches every tick comes first: adjacent in the instance's values
-        self._room = -1           # max_queue - messages in flight; < 0: take _admit
-        self._batch: list = []    # records of the current batch (fresh builtins only)
-        self._nbuf = 0            # messages in _batch
+        # what the log calls touch every time comes first: adjacent in the instance's values.
+        # At most 29 attributes: beyond, CPython 3.11 keeps them in a dict, and every
+        # attribute access in the log calls goes through it (a test holds the count).
+        self._room = -1           # messages the calls may add before _admit runs again
+        self._ticks: list = []    # the batch's log_tick scalars, _TICK_FIELDS per tick ...
+        self._arrays: list = []   # ... and their arrays: float64 bytes, one string per tick
+        self._batch: list = []    # the batch's other records, each placed among the ticks
+        self._check_t = 0         # look at the wall clock at the first call at this log time
+        self._tick_bytes = -1     # bytes of one log_tick's arrays at the shapes last sent
+        self._contacts: Any = frozenset()  # the last tick's contact set (None: look again)
+        self._names: list[str] = []  # the contact names last sent
+        self._code: Any = None    # the status code last sent
+        self._granted = -1        # _room as _set_room last set it
+        self._nbuf = 0            # messages in the batch by then (_sync adds the rest)
         self._due = time.monotonic() + BATCH_S  # hand the batch over by then (wall clock)
-        self._shapes: tuple = ()  # the last log_tick's array shapes
-        self._contacts: frozenset | None = frozenset()  # the last tick's contact set ...
-        self._names: list[str] = []  # ... and its names
         if not (chunk_seconds > 0 and np.isfinite(chunk_seconds)):
             raise RecordingError(f"chunk_seconds must be > 0, got {chunk_seconds!r}")
         if max_queue < 1:
@@ -421,15 +469,15 @@ class Recorder:
         self._queue: deque = deque()  # [bytes view, messages, offset] not yet in the pipe
         self._queued = 0          # messages handed to the queue
         self._sent = 0            # messages written to the pipe
-        self._overflow = 0        # dropped for lack of room (caller thread only)
-        self._after_error = 0     # dropped because the recorder had failed (caller only)
+        self._lost = 0            # dropped by the calls: no room, or after a failure
         self._status: dict = {"bytes": 0, "written": 0, "error": ""}
-        self._status_buf = b""    # a status line not yet complete
-        self._status_eof = False
-        self._error = ""
+        self._status_buf: bytes | None = b""  # a status line not yet complete; None: ended
+        self.error = ""
+        """"" or a clear message (e.g. disk full); after it the file is incomplete. An
+        attribute, not a property (the engine reads it every tick): the writer's status is
+        read at hand-overs (every ≈``STATUS_S``)."""
         self._closing = False
         self._closed = False
-        self._end: tuple | None = None
         assert self._proc.stdin is not None
         self._fd = self._proc.stdin.fileno()
         with contextlib.suppress(OSError, ImportError):
@@ -438,18 +486,17 @@ class Recorder:
             fcntl.fcntl(self._fd, 1031, 1 << 20)  # F_SETPIPE_SZ: 1 MiB of slack (Linux)
         os.set_blocking(self._fd, False)
         assert self._proc.stdout is not None
-        self._out = self._proc.stdout.fileno()
-        os.set_blocking(self._out, False)
+        os.set_blocking(self._proc.stdout.fileno(), False)
         self._status_poll = select.poll()
-        self._status_poll.register(self._out, select.POLLIN)
+        self._status_poll.register(self._proc.stdout.fileno(), select.POLLIN)
         self._control(("S", setup))
         # Wait until the file has its header and metadata: set-up problems surface here,
         # and nothing logged from now on waits for the writer's start-up (≈0.3 s).
         if not self._read_status(30.0, first=True):
             self._abort()
             raise RecordingError(f"the recording writer for {self.path} did not start in 30 s")
-        if self._error:
-            err = self._error
+        if self.error:
+            err = self.error
             self._abort()
             raise RecordingError(err)
 
@@ -462,7 +509,7 @@ class Recorder:
     def _control(self, item: tuple) -> None:
         """Send a set-up / end frame, waiting for room in the pipe."""
         blob = marshal.dumps(item)
-        self._queue.append([memoryview(_FRAME.pack(len(blob)) + blob), 0, 0])
+        self._queue.append([memoryview(_FRAME.pack(len(blob), 0) + blob), 0, 0])
         self._drain(block=True)
 
     def _drain(self, block: bool = False) -> None:
@@ -472,14 +519,14 @@ class Recorder:
         sender thread means no GIL hand-offs in the tick.
         """
         q = self._queue
-        while q and not self._error:
-            try:  # one system call for what is queued (a batch is its length and its body)
+        while q and not self.error:
+            try:  # one system call for what is queued (a batch: header, records, arrays)
                 k = os.writev(self._fd, [view[off:] for view, _, off in islice(q, 16)])
             except BlockingIOError:
                 if not block:
                     return
-                r, _, _ = select.select([] if self._status_eof else [self._out], [self._fd],
-                                        [], 0.5)
+                status = [] if self._status_buf is None else [self._proc.stdout]
+                r, _, _ = select.select(status, [self._fd], [], 0.5)
                 if r:  # the writer's status: read it, or it could wait for us to
                     self._read_status()
                 continue
@@ -500,11 +547,20 @@ class Recorder:
                 self._sent += n
             self._set_room()
 
+    def _sync(self) -> None:
+        """Count in ``_nbuf`` what the log calls took from ``_room`` since ``_set_room``."""
+        self._nbuf += self._granted - self._room
+        self._granted = self._room
+
     def _set_room(self) -> None:
-        """``_room``: messages that fit before the queue is full, or -1 while every call
-        must take ``_admit`` (before the first message, after an error, once closing)."""
-        self._room = (-1 if self._error or self._closing or self._clock0 is None
-                      else self._max_queue - (self._queued + self._nbuf - self._sent))
+        """``_room``: messages the log calls may add before the queue or the batch is full,
+        or -1 while every call must take ``_admit`` (before the first message, after an
+        error, once closing)."""
+        self._sync()
+        self._room = self._granted = (
+            -1 if self.error or self._closing or self._clock0 is None
+            else min(self._max_queue - (self._queued + self._nbuf - self._sent),
+                     BATCH_MESSAGES - self._nbuf))
 
     # -- caller side ---------------------------------------------------------------------
 
@@ -525,10 +581,13 @@ class Recorder:
         t_ns = t_ns if type(t_ns) is int else int(t_ns)
         if self._room < 1 and not self._admit(t_ns, 1, f"log({topic!r})"):
             return
-        self._append((topic, t_ns, _pack_sample(payload) if type(payload) is Sample
-                      else _pack(payload)), 1)
+        self._batch.append((len(self._ticks), topic, t_ns, _pack_sample(payload)
+                            if type(payload) is Sample else _pack(payload)))
+        self._room -= 1
+        if t_ns >= self._check_t:
+            self._check_time(t_ns)
 
-    def log_tick(self, t_ns: int, raw: Command, governed: Command, code: str,
+    def log_tick(self, t_ns: int, raw: Command, governed: Command, code: Any,
                  state: RobotState, vibration: Any = None, tf: bool = False) -> None:
         """Queue the engine's per-tick channels as one record (one call, not five to seven).
 
@@ -544,70 +603,82 @@ class Recorder:
         - ``/feedback/vibration`` (when ``vibration`` is given): ``{"vibration_hz"}``.
 
         The seven arrays travel as one string of their bytes (C order) when they are
-        float64; anything else takes the ``log`` calls above. Overflow drops (and counts)
-        the record whole.
+        float64; anything else takes the ``log`` calls above. Their shapes go to the
+        writer when the arrays' total size changes (from the first tick on): a change
+        that keeps the total (a (4, 4) pose handed over as (16,)) is recorded with the
+        shapes last sent, the values exactly. The scalars are checked and packed like
+        ``log``'s once per batch; the contact names and the status code are recorded
+        when they change. Overflow drops (and counts) the record whole.
 
         Args:
             t_ns: the tick's log time (engine clock, ns).
             raw, governed: the mapper's command and the governor's output.
-            code: the governor's status code name.
+            code: the governor's status code (a ``Status``, or its name).
             state: the backend's state after the step.
             vibration: the feedback sinks' (3,) frequencies (Hz), or None without sinks.
             tf: also record ``/tf`` this tick.
         """
-        tw, gtw, q, qd, eef, force, torque = arrays = (
-            raw.twist, governed.twist, state.q, state.qd, state.eef, state.force, state.torque)
+        arrays = (raw.twist, governed.twist, state.q, state.qd, state.eef, state.force,
+                  state.torque)
         try:
-            f8 = (_F8 is tw.dtype is gtw.dtype is q.dtype is qd.dtype is eef.dtype
-                  is force.dtype is torque.dtype)
+            f8 = (raw.twist.dtype, governed.twist.dtype, state.q.dtype, state.qd.dtype,
+                  state.eef.dtype, state.force.dtype, state.torque.dtype) == _F8S
         except AttributeError:  # not arrays
             f8 = False
         if not f8:
             self._log_tick_by_message(t_ns, raw, governed, code, state, vibration, tf)
             return
-        n = 5 + (vibration is not None) + (1 if tf else 0)
-        if self._room < n and not self._admit(t_ns, n, "log_tick()"):
+        # room for the most a tick logs (7): n itself is needed only on the slow path
+        if self._room < 7 and not self._admit(t_ns, _tick_messages(vibration, tf),
+                                               "log_tick()"):
             return
         try:
             data = b"".join(arrays)
         except TypeError:  # not C-contiguous
             data = b"".join([a.tobytes() for a in arrays])  # C order
-        shapes = (tw.shape, gtw.shape, q.shape, qd.shape, eef.shape, force.shape, torque.shape)
-        if shapes != self._shapes:  # records share one tuple while the shapes stay
-            self._shapes = shapes
-        g0, g1, g2, reanchor = raw.gripper, governed.gripper, state.gripper, raw.reanchor
+        if len(data) != self._tick_bytes:
+            self._new_shapes(arrays, len(data))
+        self._arrays.append(data)
         contacts = state.contacts
-        self._batch.append((  # builtins only: marshal writes NumPy scalars as their bytes
-            "T", t_ns if type(t_ns) is int else int(t_ns), data, self._shapes,
-            g0 if type(g0) is float or g0 is None else _pack(g0),
-            reanchor if type(reanchor) is bool else _pack(reanchor),
-            g1 if type(g1) is float or g1 is None else _pack(g1),
-            code if type(code) is str else str(code),
-            g2 if type(g2) is float else _pack(g2),
-            self._names if contacts is self._contacts else self._names_of(contacts) if contacts
-            else [],  # (an empty set is a new object each time)
-            None if vibration is None else _pack(vibration),
-            _pack(state.objects) if tf else None))
-        self._room -= n  # _append, inline (this runs every tick)
-        self._nbuf += n
-        if self._nbuf >= BATCH_MESSAGES or _monotonic() >= self._due:
-            self._hand_over()
+        if contacts is not self._contacts and (contacts or self._names):
+            self._new_contacts(contacts)  # (an empty set is a new object each time)
+        if code is not self._code:
+            self._code = code
+            self._batch.append((len(self._ticks), _CODE, _code_name(code)))
+        # the scalars as they are: _hand_over checks their types, once for the batch
+        self._ticks.extend((t_ns, raw.gripper, raw.reanchor, governed.gripper, state.gripper))
+        if vibration is not None or tf:
+            self._batch.append((len(self._ticks) - _TICK_FIELDS, _EXTRAS,
+                                None if vibration is None else _pack(vibration),
+                                _pack(state.objects) if tf else None))
+            self._room -= _tick_messages(vibration, tf) - 5
+        self._room -= 5
+        if t_ns >= self._check_t:  # (also: t_ns is a number)
+            self._check_time(t_ns)
 
-    def _names_of(self, contacts: frozenset[tuple[str, str]]) -> list[str]:
-        """``_contact_names``, kept for the next ticks: the set seldom changes, and a
-        backend that caches its sets hands over the same object."""
+    def _new_shapes(self, arrays: tuple, nbytes: int) -> None:
+        """Tell the writer the arrays' shapes (from this tick on; sent when they change)."""
+        self._tick_bytes = nbytes
+        self._batch.append((len(self._ticks), _SHAPES, tuple(a.shape for a in arrays)))
+
+    def _new_contacts(self, contacts: Any) -> None:
+        """Tell the writer the contact names when they change. The set seldom changes, and
+        a backend that caches its sets hands over the same object: a frozenset is kept
+        and compared by identity next time, a mutable set is looked at every tick."""
         if contacts != self._contacts:
-            self._names = _contact_names(contacts)
-        self._contacts = contacts if type(contacts) is frozenset else None  # not a mutable one
-        return self._names
+            names = _contact_names(contacts)
+            if names != self._names:
+                self._names = names
+                self._batch.append((len(self._ticks), _CONTACTS, names))
+        self._contacts = contacts if type(contacts) is frozenset else None
 
-    def _log_tick_by_message(self, t_ns: int, raw: Command, governed: Command, code: str,
+    def _log_tick_by_message(self, t_ns: int, raw: Command, governed: Command, code: Any,
                              state: RobotState, vibration: Any, tf: bool) -> None:
         """``log_tick`` as single ``log`` calls (for arrays that are not float64)."""
         self.log("/command/raw", t_ns, {"twist": raw.twist, "gripper": raw.gripper,
                                         "reanchor": raw.reanchor})
         self.log("/command/governed", t_ns, {"twist": governed.twist,
-                                             "gripper": governed.gripper, "code": str(code)})
+                                             "gripper": governed.gripper, "code": _code_name(code)})
         self.log("/robot/joint_states", t_ns, {"position": state.q, "velocity": state.qd,
                                                "gripper": state.gripper})
         self.log("/robot/eef", t_ns, {"pose": state.eef})
@@ -619,40 +690,39 @@ class Recorder:
             self.log("/feedback/vibration", t_ns, {"vibration_hz": vibration})
 
     def _admit(self, t_ns: int, n: int, what: str) -> bool:
-        """Room for ``n`` more messages? Counts them as dropped when not."""
-        if self._error or self._closing:
+        """Room for ``n`` more messages? Counts them as dropped when not. Hands a full
+        batch over first; the wall clock is read at this call (log time may go back)."""
+        self._sync()
+        if self.error or self._closing:
             if self._closing:
                 raise RecordingError(f"{what} after the recording was closed")
-            self._after_error += n
+            self._lost += n
             return False
         if self._clock0 is None:
             self._clock0 = (t_ns, time.monotonic_ns())
+        self._check_t = t_ns  # this call looks at the wall clock (log time may go back)
+        if self._nbuf + n > BATCH_MESSAGES or (self._nbuf and _monotonic() >= self._due):
+            self._hand_over()
         in_flight = self._queued + self._nbuf - self._sent
         if in_flight and in_flight + n > self._max_queue and self._queue:
             self._drain()  # the writer may have caught up: then no more is lost
             in_flight = self._queued + self._nbuf - self._sent
         if in_flight and in_flight + n > self._max_queue:
             if not self._may_wait(t_ns):
-                self._overflow += n
+                self._lost += n
                 return False
             self._wait_for_room(n)
-            if self._error:
-                self._after_error += n
+            if self.error:
+                self._lost += n
                 return False
         self._set_room()
         return True
 
-    def _append(self, record: tuple, n: int) -> None:
-        """Add one record of ``n`` messages to the batch; hand full batches over.
-
-        Records hold fresh builtins only (``_pack`` copies), so marshalling can wait for
-        the hand-over: one ``marshal.dumps`` per batch costs the tick less than one per
-        record, each of which would run with caches cold from the physics step.
-        """
-        self._batch.append(record)
-        self._room -= n
-        self._nbuf += n
-        if self._nbuf >= BATCH_MESSAGES or _monotonic() >= self._due:
+    def _check_time(self, t_ns: int) -> None:
+        """At most every ``CHECK_NS`` of log time: hand the batch over once it is
+        ``BATCH_S`` old on the wall clock."""
+        self._check_t = t_ns + CHECK_NS
+        if _monotonic() >= self._due:
             self._hand_over()
 
     def _may_wait(self, t_ns: int) -> bool:
@@ -665,7 +735,7 @@ class Recorder:
 
     def _wait_for_room(self, n: int) -> None:
         self._hand_over()
-        while not self._error and self._sent < self._queued and (
+        while not self.error and self._sent < self._queued and (
                 self._queued - self._sent + n > self._max_queue):
             time.sleep(0.001)
             self._drain()
@@ -683,27 +753,45 @@ class Recorder:
         t_ns = t_ns if type(t_ns) is int else int(t_ns)
         if self._room < 1 and not self._admit(t_ns, 1, "log_sample()"):
             return
-        self._batch.append((INPUT_TOPICS.get(sample.kind, "/input/other"), t_ns,
-                            _pack_sample(sample) if type(sample) is Sample else _pack(sample)))
-        self._room -= 1  # _append, inline (this runs for every input sample)
-        self._nbuf += 1
-        if self._nbuf >= BATCH_MESSAGES or _monotonic() >= self._due:
-            self._hand_over()
+        self._batch.append((len(self._ticks), INPUT_TOPICS.get(sample.kind, "/input/other"),
+                            t_ns, _pack_sample(sample) if type(sample) is Sample
+                            else _pack(sample)))
+        self._room -= 1
+        if t_ns >= self._check_t:
+            self._check_time(t_ns)
 
     def flush(self) -> None:
         """Hand the current batch to the writer now (no wait for the disk)."""
         self._hand_over()
 
     def _hand_over(self) -> None:
+        """Marshal the batch (records, tick scalars) and queue it with the tick arrays'
+        bytes; write what the pipe takes; read the writer's status now and then."""
+        self._sync()
         if self._nbuf:
-            blob = _dumps(self._batch, 2)
+            ticks = self._ticks
+            types = tuple(map(type, ticks))
+            first = types[:_TICK_FIELDS]  # usually every tick's types are the first one's
+            if not (_SCALARS.issuperset(first) if types == first * (len(types) // _TICK_FIELDS)
+                    else _SCALARS.issuperset(types)):
+                ticks = _packed_ticks(ticks)
+            # marshal version 4: an object met again (a name, a shape) is a reference
+            blob = _dumps((self._batch, ticks))
+            floats = b"".join(self._arrays)
             n = self._nbuf
             self._batch = []
+            self._ticks = []
+            self._arrays = []
             self._nbuf = 0
             self._queued += n
-            # the length prefix goes on its own: no copy of the batch to put it in front
-            self._queue.append([memoryview(_FRAME.pack(len(blob))), 0, 0])
-            self._queue.append([memoryview(blob), n, 0])
+            # header, records and the arrays' bytes: three items of one writev, not joined
+            q = self._queue
+            q.append([memoryview(_FRAME.pack(len(blob), len(floats))), 0, 0])
+            if floats:  # (an empty item would stay at the queue's head)
+                q.append([memoryview(blob), 0, 0])
+                q.append([memoryview(floats), n, 0])
+            else:
+                q.append([memoryview(blob), n, 0])
         if self._queue:
             self._drain()
         now = _monotonic()
@@ -712,6 +800,7 @@ class Recorder:
             if self._status_poll.poll(0):
                 self._read_status()
         self._due = now + BATCH_S
+        self._set_room()
 
     def close(self, complete: bool = True, reason: str = "") -> None:
         """Finish the file: ``teleop.end`` record (``complete``), summary, footer; wait.
@@ -727,20 +816,20 @@ class Recorder:
         self._set_room()
         why = reason or ("" if complete else "closed as incomplete by the console")
         self._drain(block=True)
-        if not self._error:
-            self._control(("E", bool(complete), why, self._overflow + self._after_error))
+        if not self.error:
+            self._control(("E", bool(complete), why, self._lost))
         with contextlib.suppress(OSError):
             self._proc.stdin.close()  # type: ignore[union-attr]
         self._read_status(120.0)  # up to the writer's end
         try:
-            self._proc.wait(timeout=5 if self._status_eof else 0)
+            self._proc.wait(timeout=5 if self._status_buf is None else 0)
         except subprocess.TimeoutExpired:
             self._proc.kill()
             self._proc.wait()
             self._set_error("the recording writer did not finish within 120 s; killed")
-        if self._status.get("error") and not self._error:
+        if self._status.get("error") and not self.error:
             self._set_error(self._status["error"])
-        if self._proc.returncode not in (0, None) and not self._error:
+        if self._proc.returncode not in (0, None) and not self.error:
             self._set_error(f"the recording writer exited with code {self._proc.returncode}")
         self._closed = True
 
@@ -766,9 +855,9 @@ class Recorder:
         """
         self._read_status()
         lost = 0
-        if self._error or self._closed:
+        if self.error or self._closed:
             lost = max(0, self._queued - int(self._status.get("written", 0)))
-        return self._overflow + self._after_error + lost
+        return self._lost + lost
 
     @property
     def messages_written(self) -> int:
@@ -776,17 +865,9 @@ class Recorder:
         self._read_status()
         return int(self._status.get("written", 0))
 
-    @property
-    def error(self) -> str:
-        """"" or a clear message (e.g. disk full); after it the file is incomplete.
-
-        The writer's status is read at hand-overs (every ≈``STATUS_S``), not here: the
-        engine asks every tick."""
-        return self._error
-
     def _set_error(self, msg: str) -> None:
-        if not self._error:
-            self._error = msg
+        if not self.error:
+            self.error = msg
             self._set_room()
 
     def _read_status(self, wait_s: float = 0.0, *, first: bool = False) -> bool:
@@ -798,19 +879,20 @@ class Recorder:
         """
         deadline = time.monotonic() + wait_s
         got = False
-        while not self._status_eof:
+        out = self._proc.stdout.fileno()  # type: ignore[union-attr]
+        while self._status_buf is not None:
             try:
-                chunk = os.read(self._out, 65536)
+                chunk = os.read(out, 65536)
             except BlockingIOError:
                 left = deadline - time.monotonic()
                 if left <= 0 or (first and got):
                     return got
-                select.select([self._out], [], [], left)
+                select.select([out], [], [], left)
                 continue
             except OSError:
                 chunk = b""
             if not chunk:
-                self._status_eof = True
+                self._status_buf = None
                 self._set_error("" if self._closing else "the recording writer process ended")
                 break
             *lines, self._status_buf = (self._status_buf + chunk).split(b"\n")
@@ -1128,6 +1210,55 @@ def _usual_tick_messages(t_ns: int, f: list[float], shapes: tuple, raw_gripper: 
     return out
 
 
+class TickStream:
+    """The writer's side of a recorder's batches: the tick arrays' shapes and the contact
+    names last sent, and the messages of each batch in the order they were logged."""
+
+    def __init__(self) -> None:
+        self.shapes: tuple = ()
+        self.nbytes = 0  # of one tick's arrays
+        self.names: list[str] = []
+        self.code = ""
+
+    def messages(self, records: list, ticks: list,
+                 floats: bytes | memoryview) -> Iterator[tuple[str, int, bytes]]:
+        """(topic, log time, JSON bytes) of one batch's messages. A record sits before
+        the tick at its place (``len(ticks)`` when logged); a tick's extras follow it."""
+        ri, nr = 0, len(records)
+        at = 0
+        for j in range(0, len(ticks), _TICK_FIELDS):
+            while ri < nr and records[ri][0] <= j and records[ri][1] != _EXTRAS:
+                yield from self._record(records[ri])
+                ri += 1
+            vibration = objects = None
+            if ri < nr and records[ri][0] == j and records[ri][1] == _EXTRAS:
+                _, _, vibration, objects = records[ri]
+                ri += 1
+            t_ns, raw_gripper, reanchor, governed_gripper, gripper = ticks[j:j + _TICK_FIELDS]
+            data = bytes(floats[at:at + self.nbytes])
+            at += self.nbytes
+            t_ns = t_ns if type(t_ns) is int else int(t_ns)
+            for topic, msg in tick_messages((
+                    "T", t_ns, data, self.shapes, raw_gripper, reanchor, governed_gripper,
+                    self.code, gripper, self.names, vibration, objects)):
+                yield topic, t_ns, msg
+        for r in records[ri:]:
+            yield from self._record(r)
+
+    def _record(self, r: tuple) -> Iterator[tuple[str, int, bytes]]:
+        kind = r[1]
+        if kind == _SHAPES:
+            self.shapes = r[2]
+            self.nbytes = 8 * sum(map(math.prod, self.shapes))
+        elif kind == _CONTACTS:
+            self.names = r[2]
+        elif kind == _CODE:
+            self.code = r[2]
+        else:  # Recorder.log
+            _, topic, t_ns, packed = r
+            yield topic, t_ns, encode_message(topic, t_ns, packed)
+
+
 POLL_S = 0.01
 """The writer process looks for new batches this often (s); it adds to ``BATCH_S``."""
 
@@ -1147,16 +1278,19 @@ class _FrameReader:
         self.pos = 0
         self.eof = False
 
-    def next(self, timeout: float) -> Any | None:
-        """The next frame's value; None on timeout (s) or at the end of input."""
+    def next(self, timeout: float) -> tuple[Any, memoryview] | None:
+        """The next frame's (value, float64 data); None on timeout (s) or at the end of
+        input."""
         deadline = time.monotonic() + timeout
+        head = _FRAME.size
         while True:
             buf, pos = self.buf, self.pos
-            if len(buf) - pos >= 4:
-                (n,) = _FRAME.unpack_from(buf, pos)
-                if len(buf) - pos >= 4 + n:
-                    self.pos = pos + 4 + n
-                    return marshal.loads(buf[pos + 4:pos + 4 + n])
+            if len(buf) - pos >= head:
+                n, m = _FRAME.unpack_from(buf, pos)
+                end = pos + head + n
+                if len(buf) - end >= m:
+                    self.pos = end + m
+                    return marshal.loads(buf[pos + head:end]), memoryview(buf)[end:end + m]
             if self.eof:
                 return None
             try:
@@ -1203,6 +1337,7 @@ def _writer_main() -> int:  # pragma: no cover - runs in the writer process (tes
             pass
 
     setup = frames.next(60.0)
+    setup = setup and setup[0]
     if not setup or setup[0] != "S":
         status(error="recording writer: no set-up received")
         return 2
@@ -1231,20 +1366,14 @@ def _writer_main() -> int:  # pragma: no cover - runs in the writer process (tes
         status(bytes=stream.tell(), written=0)
         last = time.monotonic()
         end = None
+        ticks = TickStream()
         while True:
-            item = frames.next(chunk_s - (time.monotonic() - last))
-            if type(item) is list:  # a batch of records
-                for record in item:
-                    t_ns = record[1]
-                    if record[0] == "T":  # Recorder.log_tick
-                        for topic, data in tick_messages(record):
-                            w.add_message(chan[topic], t_ns, data, t_ns)
-                            pending += 1
-                    else:  # Recorder.log
-                        topic, _, packed = record
-                        w.add_message(chan[topic], t_ns, encode_message(topic, t_ns, packed),
-                                      t_ns)
-                        pending += 1
+            frame = frames.next(chunk_s - (time.monotonic() - last))
+            item = None if frame is None else frame[0]
+            if type(item[0] if item else None) is list:  # a batch: (records, tick scalars)
+                for topic, t_ns, data in ticks.messages(*item, frame[1]):
+                    w.add_message(chan[topic], t_ns, data, t_ns)
+                    pending += 1
             elif item is not None and item[0] == "E":
                 end = item
             now = time.monotonic()

@@ -193,9 +193,11 @@ def test_round_trip_with_the_mcap_readers(tmp_path: Path) -> None:
 def _tick(rng: np.random.Generator, k: int) -> tuple:
     """(raw, governed, code, state, vibration, tf) of tick ``k``: the usual record, and
     every few ticks an odd one (non-finite floats, float32 joints, a Fortran-order pose,
-    NumPy scalars, contacts)."""
-    q = rng.normal(size=7)
-    qd = rng.normal(size=7).astype(np.float32) if k % 11 == 6 else rng.normal(size=7)
+    NumPy scalars, contacts, six joints instead of seven, the status code as a Status)."""
+    joints = 6 if k % 17 in (12, 13) else 7
+    q = rng.normal(size=joints)
+    qd = (rng.normal(size=joints).astype(np.float32) if k % 11 == 6
+          else rng.normal(size=joints))
     eef = _pose(rng)
     eef = np.asfortranarray(eef) if k % 11 == 7 else eef
     force = rng.normal(size=3)
@@ -212,8 +214,8 @@ def _tick(rng: np.random.Generator, k: int) -> tuple:
     raw = Command(rng.normal(size=6), None if k % 2 else 0.25 * (k % 5), reanchor=k % 7 == 0)
     governed = Command(raw.twist * 0.5, raw.gripper if k % 8 else np.float32(0.5))
     vibration = (float(k), 0.0, 250.0) if k % 2 else (np.float64(1.5), 2.0, 3.0)
-    return raw, governed, ("OK", "FORCE_GATED")[k % 2], state, vibration if k % 5 else None, \
-        k % 3 == 0
+    code = Status.FORCE_GATED if k % 13 == 4 else ("OK", "FORCE_GATED")[k % 2]
+    return raw, governed, code, state, vibration if k % 5 else None, k % 3 == 0
 
 
 def _log_tick_as_the_engine_did(rec: Recorder, t: int, raw, governed, code, st, vibration,
@@ -246,9 +248,11 @@ def _mcap_messages(path: Path) -> tuple[list[tuple[str, int, bytes]], dict[str, 
 
 def test_log_tick_writes_the_messages_of_single_logs_byte_for_byte(tmp_path: Path) -> None:
     """One ``log_tick`` record per tick = the per-channel ``log`` calls it replaced: same
-    topics, order, log times and JSON bytes, odd values included."""
+    topics, order, log times and JSON bytes, odd values included, with other messages
+    logged between the ticks."""
     rng = np.random.default_rng(3)
     ticks = [_tick(rng, k) for k in range(400)]
+    samples = _samples()
     one, ref = Recorder(tmp_path / "one.mcap", metadata={}), Recorder(tmp_path / "ref.mcap",
                                                                       metadata={})
     touching = set()  # a mutable contact set, changed in place between ticks
@@ -258,14 +262,23 @@ def test_log_tick_writes_the_messages_of_single_logs_byte_for_byte(tmp_path: Pat
             touching.clear()
             touching.add(("robot", f"object{k}"))
             st = dataclasses.replace(st, contacts=touching)
+        for rec in (one, ref):
+            if k % 3 == 1:
+                rec.log_sample(samples[k % len(samples)], t)
+            if k % 7 == 2:
+                rec.log("/mode", t, {"event": "START", "from": "STANDBY", "to": "COARSE"})
         one.log_tick(t, raw, governed, code, st, vibration, tf=tf)
         _log_tick_as_the_engine_did(ref, t, raw, governed, code, st, vibration, tf)
+        if k % 7 == 2:
+            for rec in (one, ref):
+                rec.log("/trial/events", t, {"event": "touch", "trial": 1})
     one.close()
     ref.close()
     assert one.error == ref.error == "" and one.dropped == ref.dropped == 0
     got, got_counts = _mcap_messages(tmp_path / "one.mcap")
     want, want_counts = _mcap_messages(tmp_path / "ref.mcap")
     assert got_counts == want_counts and want_counts["/tf"] == 134
+    assert want_counts["/input/hands"] == 33 and want_counts["/mode"] == 57
     assert len(got) == len(want) == sum(want_counts.values())
     for g, w in zip(got, want, strict=True):
         assert g == w
@@ -276,6 +289,42 @@ def test_log_tick_writes_the_messages_of_single_logs_byte_for_byte(tmp_path: Pat
     joints = [json.loads(d) for topic, _, d in got if topic == "/robot/joint_states"]
     assert joints[5]["position"][0] == "-Infinity"
     assert joints[6]["velocity"] == ticks[6][3].qd.tolist()  # float32, exactly
+    assert [len(joints[k]["position"]) for k in (11, 12, 13, 14)] == [7, 6, 6, 7]
+    governed = [json.loads(d) for topic, _, d in got if topic == "/command/governed"]
+    assert governed[4]["code"] == "FORCE_GATED" and governed[3]["code"] == "FORCE_GATED"
+
+
+def test_log_tick_packs_numpy_scalars_as_log_does(tmp_path: Path) -> None:
+    """Every tick's grippers and reanchor NumPy scalars (one type pattern for the whole
+    batch): recorded as ``log`` records them, not as their raw bytes."""
+    rng = np.random.default_rng(5)
+    one, ref = Recorder(tmp_path / "one.mcap", metadata={}), Recorder(tmp_path / "ref.mcap",
+                                                                      metadata={})
+    for k in range(60):
+        raw, governed, code, st, _, _ = _tick(rng, 1)
+        raw = Command(raw.twist, np.float64(0.125 * k), reanchor=np.bool_(k % 2))
+        governed = Command(governed.twist, np.float32(0.5))
+        st = dataclasses.replace(st, gripper=np.float64(0.001 * k))
+        t = k * 2_000_000
+        one.log_tick(t, raw, governed, code, st)
+        _log_tick_as_the_engine_did(ref, t, raw, governed, code, st, None, False)
+    one.close()
+    ref.close()
+    got, _ = _mcap_messages(tmp_path / "one.mcap")
+    want, _ = _mcap_messages(tmp_path / "ref.mcap")
+    assert got == want
+    first = [json.loads(d) for topic, _, d in got if topic == "/command/raw"][1]
+    assert first["gripper"] == 0.125 and first["reanchor"] is True
+
+
+def test_the_recorder_keeps_its_attributes_inline(tmp_path: Path) -> None:
+    """CPython 3.11 keeps an instance's attributes in a compact array only up to 29 of
+    them; beyond, every attribute access in the log calls goes through a dict."""
+    rec = Recorder(tmp_path / "a.mcap", metadata={})
+    try:
+        assert len(vars(rec)) <= 29, sorted(vars(rec))
+    finally:
+        rec.close()
 
 
 def test_log_tick_overflow_drops_whole_records_and_counts_them(tmp_path: Path) -> None:
