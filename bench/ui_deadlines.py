@@ -109,12 +109,12 @@ def headless(seconds: float) -> dict:
 
 
 def _headless_loop(seconds: float, out: dict) -> None:
-    from console.engine import Session
+    from console.engine import Session, loop_core
 
     session = Session(profile(), realtime=True)
     session.open()
     note = session.claim_loop_thread()
-    core = max(os.sched_getaffinity(0))
+    core = loop_core(os.sched_getaffinity(0))
     mark: dict[str, tuple[int, int, float]] = {}
     misses: list = []
     idle0: dict[str, int] = {}
@@ -280,15 +280,19 @@ def dashboard(seconds: float, estop: bool = False) -> dict:
     """The dashboard on a real pty (child process) with the engine in its own process.
 
     Once the child is spawned (it and the engine it starts keep this thread's cores), this
-    thread, the pty's reader, keeps off the last core, the engine's."""
+    thread, the pty's reader, keeps off the engine's core (``loop_core``, chosen here so
+    the console and its engine inherit the choice)."""
+    from console.engine import loop_core
+
     cores = os.sched_getaffinity(0)
+    engine_core = loop_core(cores)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "ui.json"
         proc, master = _pty_spawn([PY, __file__, "--ui-child", str(out), str(seconds),
                                    str(int(estop)), *(f"--set={o}" for o in OVERRIDES)])
         try:
             if len(cores) >= 2:
-                os.sched_setaffinity(0, cores - {max(cores)})
+                os.sched_setaffinity(0, cores - {engine_core})
             _drain(master, proc, timeout=seconds + WARMUP_S + 120)
             proc.wait(30)
         finally:
@@ -360,8 +364,10 @@ class Neighbours:
 
 def watch_neighbours(bench: int) -> None:
     """The ``Neighbours`` child: print the running total (s) twice a second, forever."""
+    from console.engine import loop_core
+
     cores = os.sched_getaffinity(0)
-    core = max(cores)
+    core = loop_core(cores)  # the bench's choice, inherited
     if len(cores) >= 2:
         os.sched_setaffinity(0, cores - {core})
     tick = os.sysconf("SC_CLK_TCK")
@@ -379,7 +385,8 @@ def watch_neighbours(bench: int) -> None:
 def _foreign_rt(bench: str, core: int) -> dict[str, int]:
     """tid -> utime + stime (clock ticks) of each real-time task of another process tree
     than ``bench``'s (kernel threads excluded) kept to ``core`` (as real-time loops keep to
-    the last core; one free to use the others mostly runs there, off the loop's way)."""
+    ``loop_core``'s core; one free to use the others mostly runs elsewhere, off the loop's
+    way)."""
     mine, todo = set(), [bench]
     while todo:
         pid = todo.pop()

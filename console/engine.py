@@ -248,6 +248,8 @@ class Session:
         for sink in self.sinks.values():
             sink.open()
         if self.record_path is not None:
+            if self.realtime and hasattr(os, "sched_getaffinity"):
+                loop_core(os.sched_getaffinity(0))  # the writer keeps off the loop's core
             self._open_recording()
         self.state = self.backend.home(self.task.reset(self._trial_rng()))
         self.mapper.reset(self.state)
@@ -678,8 +680,8 @@ class Session:
     def claim_loop_thread(self, *, alone: bool = False) -> str:
         """Give the calling thread a real-time loop's scheduling; say what it got.
 
-        The thread keeps to the last CPU core (other processes, the UI's included, keep to
-        the others) and asks for ``SCHED_FIFO`` at ``engine.rt_priority``, as
+        The thread keeps to one CPU core, ``loop_core``'s (other processes, the UI's
+        included, keep to the others) and asks for ``SCHED_FIFO`` at ``engine.rt_priority``, as
         ros2_control's controller manager does, so a wake-up at the deadline preempts
         whatever else the core runs. Without the privilege (``CAP_SYS_NICE`` or an
         ``rtprio`` limit) the loop keeps normal scheduling and the note says so; it is also
@@ -692,16 +694,18 @@ class Session:
         """
         notes = []
         cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+        core = loop_core(cores) if cores else -1
+        others = [c for c in cores if c != core]
         latency = int(self.profile.engine["rt_idle_latency_us"])
         if cores and latency >= 0 and self._idle_request is None:
             # before the moves below, so its guard process moves with the other children
-            self._idle_request = IdleLatencyRequest(cores[-1], latency)
-        if len(cores) >= 2:
+            self._idle_request = IdleLatencyRequest(core, latency)
+        if others:
             if alone:
-                move_tasks(set(cores[:-1]), spare={threading.get_native_id()})
-            os.sched_setaffinity(0, {cores[-1]})  # this thread only (Linux)
-            notes.append(f"loop on core {cores[-1]}" + (
-                f" alone (its process's other threads and children on {cores[:-1]})"
+                move_tasks(set(others), spare={threading.get_native_id()})
+            os.sched_setaffinity(0, {core})  # this thread only (Linux)
+            notes.append(f"loop on core {core}" + (
+                f" alone (its process's other threads and children on {others})"
                 if alone else ""))
         if self._idle_request is not None:
             notes.append(self._idle_request.note)
@@ -755,6 +759,66 @@ class Session:
                     time.sleep((deadline - now) / 1e9)
         finally:
             gc.unfreeze()
+
+
+RT_CORE_ENV = "TELEOP_RT_CORE"
+"""Environment variable: the core a real-time loop takes (``loop_core``)."""
+
+
+def device_interrupts(text: str) -> dict[int, int]:
+    """Per CPU, the device interrupts counted in ``/proc/interrupts`` text: its numbered
+    lines only (the local timer, rescheduling and other inter-processor interrupts come to
+    every core alike)."""
+    lines = text.splitlines()
+    cpus = [int(c.removeprefix("CPU")) for c in lines[0].split()] if lines else []
+    out = dict.fromkeys(cpus, 0)
+    for line in lines[1:]:
+        irq, _, counts = line.partition(":")
+        if not irq.strip().isdigit():
+            continue
+        for cpu, n in zip(cpus, counts.split(), strict=False):  # then the chip, the name
+            if not n.isdigit():
+                break
+            out[cpu] += int(n)
+    return out
+
+
+def loop_core(cores: Collection[int]) -> int:
+    """The core a real-time loop takes, chosen once for a console and its processes.
+
+    ``TELEOP_RT_CORE`` when set; else, of ``cores``, the one the machine's devices
+    interrupt least (``/proc/interrupts`` since boot: a device's interrupt preempts
+    whatever its core runs, the loop's wake-up too, and where interrupts cannot be moved,
+    as in this project's VM, they all go to one core), the last on a tie or where that
+    cannot be read. The choice is written to ``TELEOP_RT_CORE`` of this process, so the
+    processes it starts from then on (the engine's, the recording's writer) agree.
+
+    Raises:
+        EngineError: ``TELEOP_RT_CORE`` is not one of ``cores``.
+    """
+    allowed = sorted(cores)
+    given = os.environ.get(RT_CORE_ENV, "").strip()
+    if given:
+        if not (given.isdigit() and int(given) in allowed):
+            raise EngineError(f"{RT_CORE_ENV}={given!r} is not one of this process's cores "
+                              f"{allowed}")
+        return int(given)
+    try:
+        counts = device_interrupts(Path("/proc/interrupts").read_text())
+    except OSError:
+        counts = {}
+    core = quietest_core(allowed, counts)
+    os.environ[RT_CORE_ENV] = str(core)
+    return core
+
+
+def quietest_core(cores: Collection[int], interrupts: dict[int, int]) -> int:
+    """Of ``cores``, the one with the fewest ``interrupts``; the last on a tie or when a
+    core has no count."""
+    allowed = sorted(cores)
+    if not all(c in interrupts for c in allowed):
+        return allowed[-1]
+    return min(reversed(allowed), key=interrupts.__getitem__)
 
 
 def move_tasks(cores: set[int], *, spare: Collection[int] = ()) -> None:
@@ -836,7 +900,7 @@ def _serve(session: Session, commands: Callable[[], OperatorCommand | None],
     backend's viewer (synced at the snapshot rate) when asked for.
 
     With ``own_core`` the loop's thread claims real-time scheduling
-    (``Session.claim_loop_thread(alone=True)``: the last core to itself, ``SCHED_FIFO``
+    (``Session.claim_loop_thread(alone=True)``: ``loop_core``'s core to itself, ``SCHED_FIFO``
     where permitted) once every helper has started — the recording's writer process, the
     viewer's thread — because new threads and processes inherit their creator's core and
     policy, and those belong elsewhere (the claim moves them there).

@@ -25,7 +25,7 @@ How writing stays off the tick (measured in ``bench/recording.py``):
   wall clock only every ``CHECK_NS`` of log time. No thread: the writer's status lines
   are read at hand-overs, so nothing competes with the tick for the GIL.
 - The writer process runs at nice 10 (it has a queue, the tick has deadlines) and off the
-  last core, which a real-time loop claims (``Session.claim_loop_thread``); it reads its
+  core a real-time loop claims (``console.engine.loop_core``); it reads its
   pipe every ``POLL_S`` instead of waiting on it, so the tick's writes wake nobody (a
   wake-up is an interrupt to the other core, ≈40 µs of the tick in a VM).
 - The writer process splits each batch back into the channels' messages, in the order
@@ -1316,13 +1316,15 @@ def _writer_main() -> int:  # pragma: no cover - runs in the writer process (tes
     # on a busy machine (bench/recording.py measured ≈1.7 ms -> ≈0.35 ms per hand-over).
     with contextlib.suppress(OSError, AttributeError):
         os.nice(10)
-    # ... and off the last core, which a real-time loop claims (Session.claim_loop_thread):
+    # ... and off the core a real-time loop claims (console.engine.loop_core, which names it
+    # in TELEOP_RT_CORE before a real-time session starts this process; else the last):
     # allowed there, the kernel's fair server would run this process on the loop's core
     # for milliseconds at a time, ahead of the SCHED_FIFO tick
-    with contextlib.suppress(OSError, AttributeError):
+    with contextlib.suppress(OSError, AttributeError, ValueError):
         cores = sorted(os.sched_getaffinity(0))
+        loop = int(os.environ.get("TELEOP_RT_CORE") or cores[-1])
         if len(cores) >= 2:
-            os.sched_setaffinity(0, cores[:-1])
+            os.sched_setaffinity(0, [c for c in cores if c != loop])
     for sig in ("SIGINT", "SIGHUP", "SIGXFSZ"):
         if hasattr(signal, sig):
             signal.signal(getattr(signal, sig), signal.SIG_IGN)

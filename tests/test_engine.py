@@ -13,7 +13,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from console.engine import OperatorCommand, Session, run_headless, start_engine
+from console.engine import (
+    OperatorCommand,
+    Session,
+    device_interrupts,
+    loop_core,
+    quietest_core,
+    run_headless,
+    start_engine,
+)
+from console.errors import EngineError
 from console.profiles import load_profile, parse_profile
 from console.types import Status
 
@@ -355,7 +364,7 @@ def test_the_loop_thread_claims_its_core_and_fifo_priority_where_permitted(prio)
     finally:
         session.close()  # gives the core its idle states back
     if len(os.sched_getaffinity(0)) >= 2:
-        assert cores == {max(os.sched_getaffinity(0))} and "loop on core" in note
+        assert cores == {loop_core(os.sched_getaffinity(0))} and "loop on core" in note
     if prio and _fifo_permitted():
         assert policy == os.SCHED_FIFO and got == prio and f"SCHED_FIFO priority {prio}" in note
     else:
@@ -457,13 +466,14 @@ def test_the_loop_holds_an_idle_latency_request_on_its_core_until_close(
         _in_thread(session.claim_loop_thread)  # a second claim takes nothing more
     finally:
         session.close()
-    others = {core: "0" for core in cores[:-1]}
+    loop = loop_core(cores)
+    others = {core: "0" for core in cores if core != loop}
     if latency == 0:
-        assert held == {**others, cores[-1]: "n/a"}
-        assert f"core {cores[-1]} idle exit ≤ 0 µs (PM QoS; before: no limit)" in note
+        assert held == {**others, loop: "n/a"}
+        assert f"core {loop} idle exit ≤ 0 µs (PM QoS; before: no limit)" in note
         assert any("PM QoS" in e for e in session.events)
     else:
-        assert held == {**others, cores[-1]: "0"} and "PM QoS" not in note
+        assert held == {**others, loop: "0"} and "PM QoS" not in note
     assert {core: f.read_text().strip() for core, f in files.items()} == {c: "0" for c in cores}
 
 
@@ -514,7 +524,7 @@ def test_the_kernel_keeps_a_core_held_at_0_us_out_of_its_halting_idle_states():
 
 
 def test_the_process_engine_reports_its_loop_scheduling():
-    core = max(os.sched_getaffinity(0))
+    core = loop_core(os.sched_getaffinity(0))
     settable = _may_set_real_qos(core)
     before = _real_qos(core).read_text() if settable else None
     handle = start_engine(load_profile(DEMO), transport="process")
@@ -535,10 +545,10 @@ def test_the_process_engine_reports_its_loop_scheduling():
         assert _real_qos(core).read_text() == before
 
 
-@pytest.mark.skipif(not _may_set_real_qos(max(os.sched_getaffinity(0))),
+@pytest.mark.skipif(not _may_set_real_qos(loop_core(os.sched_getaffinity(0))),
                     reason="no writable PM QoS request on the engine's core")
 def test_a_terminated_process_engine_gives_its_core_back():
-    f = _real_qos(max(os.sched_getaffinity(0)))
+    f = _real_qos(loop_core(os.sched_getaffinity(0)))
     before = f.read_text()
     handle = start_engine(load_profile(DEMO), transport="process")
     try:
@@ -553,10 +563,10 @@ def test_a_terminated_process_engine_gives_its_core_back():
         handle.close()
 
 
-@pytest.mark.skipif(not _may_set_real_qos(max(os.sched_getaffinity(0))),
+@pytest.mark.skipif(not _may_set_real_qos(loop_core(os.sched_getaffinity(0))),
                     reason="no writable PM QoS request on the engine's core")
 def test_a_killed_process_engines_core_is_given_back():
-    f = _real_qos(max(os.sched_getaffinity(0)))
+    f = _real_qos(loop_core(os.sched_getaffinity(0)))
     before = f.read_text()
     handle = start_engine(load_profile(DEMO), transport="process")
     try:
@@ -604,7 +614,7 @@ def _tasks(pid: int) -> dict[int, set[int]]:
 
 @pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two cores")
 def test_the_process_engines_loop_has_its_core_to_itself(tmp_path):
-    last = max(os.sched_getaffinity(0))
+    last = loop_core(os.sched_getaffinity(0))
     handle = start_engine(load_profile(DEMO), transport="process", record=tmp_path / "a.mcap")
     try:
         assert _wait(lambda: (s := handle.latest()) and any(
@@ -728,3 +738,41 @@ def test_snapshot_frames_never_block_the_writer_and_arrive_whole():
     while not last and time.monotonic() < deadline:
         last = [x for x in reader.items() if x[0] == "error"]
     assert last == [("error", "boom")]
+
+
+INTERRUPTS = """\
+           CPU0       CPU1
+  1:          9          0  IO-APIC   1-edge      i8042
+ 36:          0    1816045  PCI-MSIX-0000:00:02.0   1-edge      virtio1-req.0
+ 41:      14854          7  PCI-MSIX-0000:00:05.0   0-edge      virtio3-rx
+NMI:          0          0   Non-maskable interrupts
+LOC:    5200133    4120870   Local timer interrupts
+RES:     110433     101872   Rescheduling interrupts
+ERR:          0
+"""
+
+
+def test_device_interrupts_count_the_numbered_lines_only():
+    assert device_interrupts(INTERRUPTS) == {0: 9 + 14854, 1: 1816045 + 7}
+    assert device_interrupts("") == {}
+
+
+def test_the_loop_takes_the_core_devices_interrupt_least_the_last_on_a_tie():
+    assert quietest_core([0, 1], {0: 14863, 1: 1816052}) == 0
+    assert quietest_core([0, 1, 2], {0: 5, 1: 3, 2: 3}) == 2
+    assert quietest_core([1, 2], {0: 0, 1: 9, 2: 4}) == 2  # only the process's cores
+    assert quietest_core([0, 1], {0: 0}) == 1  # no count for a core: the last
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="Linux scheduling API")
+def test_loop_core_is_chosen_once_and_named_in_the_environment(monkeypatch):
+    monkeypatch.delenv("TELEOP_RT_CORE", raising=False)
+    cores = sorted(os.sched_getaffinity(0))
+    core = loop_core(cores)
+    assert core in cores and os.environ["TELEOP_RT_CORE"] == str(core)
+    monkeypatch.setenv("TELEOP_RT_CORE", str(cores[0]))
+    assert loop_core(cores) == cores[0]  # a parent's choice (or the user's) stands
+    for bad in ("99", "one", "-1"):
+        monkeypatch.setenv("TELEOP_RT_CORE", bad)
+        with pytest.raises(EngineError, match="TELEOP_RT_CORE"):
+            loop_core(cores)

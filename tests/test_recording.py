@@ -422,16 +422,22 @@ def test_log_never_blocks_and_overflow_is_counted(tmp_path: Path) -> None:
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="Linux only")
-def test_the_writer_process_keeps_off_the_loop_core(tmp_path: Path) -> None:
-    """A real-time loop claims the last core (``Session.claim_loop_thread``): the writer
-    process keeps to the others."""
+@pytest.mark.parametrize("loop", ["first", "last", None])
+def test_the_writer_process_keeps_off_the_loop_core(tmp_path: Path, monkeypatch, loop) -> None:
+    """A real-time loop claims the core ``TELEOP_RT_CORE`` names
+    (``console.engine.loop_core``), else the last: the writer process keeps to the others."""
     cores = sorted(os.sched_getaffinity(0))
+    if loop is None:
+        monkeypatch.delenv("TELEOP_RT_CORE", raising=False)
+    else:
+        monkeypatch.setenv("TELEOP_RT_CORE", str(cores[0 if loop == "first" else -1]))
     rec = Recorder(tmp_path / "a.mcap", metadata={})
     try:
         got = os.sched_getaffinity(rec._proc.pid)
     finally:
         rec.close()
-    assert got == (set(cores[:-1]) if len(cores) >= 2 else set(cores))
+    taken = cores[0] if loop == "first" else cores[-1]
+    assert got == ({c for c in cores if c != taken} if len(cores) >= 2 else set(cores))
 
 
 def test_recording_resumes_once_the_writer_catches_up(tmp_path: Path) -> None:

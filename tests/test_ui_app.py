@@ -21,7 +21,7 @@ import pytest
 from console.app import create_app
 from console.app.screens import ConfirmScreen, ProfileErrorsScreen, ProfileListScreen
 from console.app.widgets import Panel, WorkspacePanel
-from console.engine import InlineEngine, Session
+from console.engine import InlineEngine, Session, loop_core
 from console.profiles import load_profile
 from console.types import Status
 
@@ -432,7 +432,7 @@ async def test_quit_while_recording_asks_then_closes_the_engine(tmp_path):
 
 @pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two cores")
 async def test_the_console_keeps_its_threads_and_children_off_the_engines_core():
-    last = max(os.sched_getaffinity(0))
+    last = loop_core(os.sched_getaffinity(0))
     gate = threading.Event()
     early = threading.Thread(target=gate.wait, daemon=True)  # started before the console
     early.start()
@@ -453,7 +453,7 @@ async def test_the_console_keeps_its_threads_and_children_off_the_engines_core()
                 assert early.native_id in ours and len(ours) > 2
                 assert all(last not in cores for cores in ours.values()), ours
                 theirs = _tasks(engine)
-                assert theirs.pop(engine) == {last}, "the loop keeps the last core"
+                assert theirs.pop(engine) == {last}, "the loop keeps loop_core's core"
                 assert all(last not in cores for cores in theirs.values()), theirs
             await press(pilot, "q")
             await pilot.pause(0.2)

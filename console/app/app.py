@@ -170,13 +170,15 @@ class TeleopApp(App[int]):
     @work(thread=True, exclusive=True, group="engine", exit_on_error=False)
     def start_engine(self) -> None:
         """Start the engine off the event loop (a process takes a moment to spawn)."""
-        from console.engine import start_engine
+        from console.engine import loop_core, start_engine
 
         assert self.profile is not None
         if self._cores:  # this worker thread; the engine process inherits the console's cores
             with contextlib.suppress(OSError):
                 os.sched_setaffinity(0, self._cores)
         try:
+            if self._cores:
+                loop_core(self._cores)  # chosen now: the engine process inherits the choice
             kwargs: dict[str, Any] = {}
             if self.viewer:
                 kwargs["viewer"] = True
@@ -201,15 +203,16 @@ class TeleopApp(App[int]):
         # is already spawned at the normal priority on the console's cores; the UI steps
         # back, and every thread and child process of it (Textual's writer and input
         # threads, workers, multiprocessing's helpers) leaves the engine's core.
-        from console.engine import move_tasks
+        from console.engine import loop_core, move_tasks
 
         with contextlib.suppress(OSError, AttributeError):
             if not self._niced:
                 self._niced = True
                 os.nice(UI_NICENESS)
-            if len(self._cores) >= 2:  # the engine's loop takes the last core
+            if len(self._cores) >= 2:  # the engine's loop takes loop_core's core
                 engine = getattr(getattr(handle, "process", None), "pid", None)
-                move_tasks(set(self._cores[:-1]), spare={engine} if engine else ())
+                loop = loop_core(self._cores)
+                move_tasks({c for c in self._cores if c != loop}, spare={engine} if engine else ())
 
     def show_problems(self, problems: list[str]) -> None:
         """The profile is invalid: list the problems; nothing runs."""
