@@ -344,9 +344,9 @@ class Neighbours:
     newest line (so a block's share is approximate); a task's time before its first
     sighting is not counted. The child keeps to the other cores."""
 
-    def __init__(self) -> None:
-        self._proc = subprocess.Popen([PY, __file__, "--neighbours", str(os.getpid())],
-                                      stdout=subprocess.PIPE)
+    def __init__(self, core: int) -> None:
+        self._proc = subprocess.Popen([PY, __file__, "--neighbours", str(os.getpid()),
+                                       str(core)], stdout=subprocess.PIPE)
         os.set_blocking(self._proc.stdout.fileno(), False)
         self._last = 0.0
 
@@ -362,12 +362,10 @@ class Neighbours:
         self._proc.wait()
 
 
-def watch_neighbours(bench: int) -> None:
-    """The ``Neighbours`` child: print the running total (s) twice a second, forever."""
-    from console.engine import loop_core
-
+def watch_neighbours(bench: int, core: int) -> None:
+    """The ``Neighbours`` child: print the running total (s) on the engine's ``core`` twice
+    a second, forever."""
     cores = os.sched_getaffinity(0)
-    core = loop_core(cores)  # the bench's choice, inherited
     if len(cores) >= 2:
         os.sched_setaffinity(0, cores - {core})
     tick = os.sysconf("SC_CLK_TCK")
@@ -426,9 +424,12 @@ def interleaved(seconds: float) -> tuple[list[dict], list[dict], list[str]]:
     """Both arms in ``BLOCKS`` blocks of ``seconds / BLOCKS`` each, ABBA order; the
     headless blocks, the dashboard blocks (the last with the e-stop presses), the order.
     Each block notes the load average at its start and its ``Neighbours`` CPU time."""
+    from console.engine import loop_core
+
     block_s = seconds / BLOCKS
     hs, ds, order = [], [], []
-    neighbours = Neighbours()
+    # chosen once here: both arms' engines and the console inherit it (TELEOP_RT_CORE)
+    neighbours = Neighbours(loop_core(os.sched_getaffinity(0)))
     try:
         for i in range(BLOCKS):
             for arm in ("H", "D") if i % 2 == 0 else ("D", "H"):
@@ -469,7 +470,7 @@ def main() -> None:
         ui_child(args[1], float(args[2]), args[3] == "1")
         return
     if args and args[0] == "--neighbours":
-        watch_neighbours(int(args[1]))
+        watch_neighbours(int(args[1]), int(args[2]))
         return
     seconds = float(args[0]) if args else 60.0
     load0 = os.getloadavg()
