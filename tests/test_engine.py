@@ -547,33 +547,21 @@ def test_the_process_engine_reports_its_loop_scheduling():
 
 @pytest.mark.skipif(not _may_set_real_qos(loop_core(os.sched_getaffinity(0))),
                     reason="no writable PM QoS request on the engine's core")
-def test_a_terminated_process_engine_gives_its_core_back():
-    f = _real_qos(loop_core(os.sched_getaffinity(0)))
-    before = f.read_text()
-    handle = start_engine(load_profile(DEMO), transport="process")
-    try:
-        assert _wait(lambda: (s := handle.latest()) and any("PM QoS" in e for e in s.events),
-                     20.0), handle.error()
-        assert f.read_text() == "n/a\n"
-        handle.process.terminate()
-        handle.process.join(5.0)
-        assert handle.process.exitcode == 1  # unwound by its handler, not killed by SIGTERM
-        assert f.read_text() == before  # by the engine itself
-    finally:
-        handle.close()
-
-
-@pytest.mark.skipif(not _may_set_real_qos(loop_core(os.sched_getaffinity(0))),
-                    reason="no writable PM QoS request on the engine's core")
-def test_a_killed_process_engines_core_is_given_back():
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_a_process_engine_ended_by_a_signal_gives_its_core_back(sig):
+    """SIGTERM: the engine unwinds and gives it back itself; SIGKILL: its guard does."""
     f = _real_qos(loop_core(os.sched_getaffinity(0)))
     before = f.read_text()
     handle = start_engine(load_profile(DEMO), transport="process")
     try:
         assert _wait(lambda: f.read_text() == "n/a\n", 20.0), handle.error()
-        os.kill(handle.process.pid, signal.SIGKILL)
+        os.kill(handle.process.pid, sig)
         handle.process.join(5.0)
-        assert _wait(lambda: f.read_text() == before, 2.0), "left behind"  # by its guard
+        if sig == signal.SIGTERM:
+            assert handle.process.exitcode == 1  # unwound by its handler, not killed
+            assert f.read_text() == before  # by the engine itself
+        else:
+            assert _wait(lambda: f.read_text() == before, 2.0), "left behind"  # by its guard
     finally:
         handle.close()
 
