@@ -371,8 +371,8 @@ class Session:
             if not isinstance(sample, Sample):
                 self._fault(f"input {role} returned {type(sample).__name__}, not a Sample")
                 continue
-            if self.recorder is not None:
-                self._log_sample(sample, now_ns)
+            if self.recorder is not None:  # with its gesture and truth
+                self.recorder.log_sample(sample, now_ns)
             events.extend(sample.events)
             if not sample.valid:
                 problem = f"input {role}: {sample.reason or 'invalid sample'}"
@@ -652,14 +652,6 @@ class Session:
     def _log_event(self, kind: str, data: dict) -> None:
         if self.recorder is not None:
             self.recorder.log("/trial/events", self.now_ns, {"event": kind, **data})
-
-    def _log_sample(self, s: Sample, now_ns: int) -> None:
-        self.recorder.log_sample(s, now_ns)
-        if s.gesture is not None:
-            self.recorder.log("/gesture", now_ns, s.gesture)
-        truth = s.values.get("truth")
-        if truth is not None:
-            self.recorder.log("/operator/truth", s.t_ns, {"position": truth})
 
     # ------------------------------------------------------------------ loops
 

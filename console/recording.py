@@ -286,9 +286,13 @@ def _pack(v: Any) -> Any:
 _TICK_FIELDS = 5
 """A log_tick's scalars in a batch: t_ns, raw gripper, reanchor, governed gripper, gripper
 opening."""
-_SHAPES, _CONTACTS, _CODE, _EXTRAS = "#shapes", "#contacts", "#code", "#extras"
+_SHAPES, _CONTACTS, _CODE, _EXTRAS, _SAMPLE = (
+    "#shapes", "#contacts", "#code", "#extras", "#sample")
 """Tags of batch records: the tick arrays' shapes, the contact names and the status code
-from this tick on (sent when they change), a tick's vibration and /tf objects."""
+from this tick on (sent when they change), a tick's vibration and /tf objects, an input
+sample (with its gesture and truth)."""
+_GESTURE_FIELDS = ("label", "name", "log_likelihood", "p0", "debounce", "debounce_frames")
+"""A ``GestureReading``'s fields, in the order ``_pack_sample`` keeps them."""
 _SCALARS = frozenset({int, float, bool, str, type(None)})
 
 
@@ -742,7 +746,10 @@ class Recorder:
             self._read_status()
 
     def log_sample(self, sample: Sample, t_ns: int | None = None) -> None:
-        """Record an input sample on ``INPUT_TOPICS[sample.kind]``.
+        """Record an input sample on ``INPUT_TOPICS[sample.kind]``, its gesture reading
+        (when it has one) on ``/gesture`` at ``t_ns``, and its ``"truth"`` value (a
+        simulated operator's true hand position, m) on ``/operator/truth`` at
+        ``sample.t_ns``: one record, which the writer splits into these messages.
 
         Args:
             sample: what the engine received from a source.
@@ -751,12 +758,13 @@ class Recorder:
         """
         t_ns = sample.t_ns if t_ns is None else t_ns
         t_ns = t_ns if type(t_ns) is int else int(t_ns)
-        if self._room < 1 and not self._admit(t_ns, 1, "log_sample()"):
+        n = 1 + (sample.gesture is not None) + ("truth" in sample.values)
+        if self._room < n and not self._admit(t_ns, n, "log_sample()"):
             return
-        self._batch.append((len(self._ticks), INPUT_TOPICS.get(sample.kind, "/input/other"),
-                            t_ns, _pack_sample(sample) if type(sample) is Sample
-                            else _pack(sample)))
-        self._room -= 1
+        self._batch.append((len(self._ticks), _SAMPLE,
+                            INPUT_TOPICS.get(sample.kind, "/input/other"), t_ns,
+                            _pack_sample(sample)))
+        self._room -= n
         if t_ns >= self._check_t:
             self._check_time(t_ns)
 
@@ -1021,9 +1029,8 @@ def _sample_json(v: tuple) -> dict:
         values[k] = _aslist(dt, shape, data)
         shapes[k] = list(shape)
         dtypes[k] = dt
-    gesture = None if g is None else dict(zip(
-        ("label", "name", "log_likelihood", "p0", "debounce", "debounce_frames"),
-        _nonfinite(list(g)), strict=True))
+    gesture = None if g is None else dict(zip(_GESTURE_FIELDS, _nonfinite(list(g)),
+                                              strict=True))
     return {"t_ns": t_ns, "source": source, "kind": kind, "values": values, "shapes": shapes,
             "dtypes": dtypes, "events": list(events), "valid": valid, "reason": reason,
             "gesture": gesture, "motion": motion}
@@ -1210,6 +1217,21 @@ def _usual_tick_messages(t_ns: int, f: list[float], shapes: tuple, raw_gripper: 
     return out
 
 
+def _sample_messages(topic: str, t_ns: int, packed: tuple) -> Iterator[tuple[str, int, bytes]]:
+    """A ``Recorder.log_sample`` record -> the input message, then the gesture reading's
+    and the truth's, with the payloads ``log`` would write for them."""
+    yield topic, t_ns, encode_message(topic, t_ns, packed)
+    gesture = packed[8]
+    if gesture is not None:
+        yield "/gesture", t_ns, encode_message("/gesture", t_ns,
+                                               dict(zip(_GESTURE_FIELDS, gesture)))
+    truth = packed[4].get("truth")
+    if truth is not None:
+        sample_ns = packed[1]
+        yield "/operator/truth", sample_ns, encode_message(
+            "/operator/truth", sample_ns, {"position": ("a", *truth)})
+
+
 class TickStream:
     """The writer's side of a recorder's batches: the tick arrays' shapes and the contact
     names last sent, and the messages of each batch in the order they were logged."""
@@ -1254,6 +1276,8 @@ class TickStream:
             self.names = r[2]
         elif kind == _CODE:
             self.code = r[2]
+        elif kind == _SAMPLE:  # Recorder.log_sample
+            yield from _sample_messages(*r[2:])
         else:  # Recorder.log
             _, topic, t_ns, packed = r
             yield topic, t_ns, encode_message(topic, t_ns, packed)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import gc
 import json
 import os
 import random
@@ -34,6 +35,7 @@ from console import (
 from console.recording import (
     CHANNELS,
     END_RECORD,
+    INPUT_TOPICS,
     SESSION_RECORD,
     Recorder,
     open_reader,
@@ -98,6 +100,8 @@ def _full_session(path: Path, ticks: int = 300) -> dict:
         rec.log_sample(s, t)
         logged["/input/" + {"hands": "hands", "imu": "imu", "keys": "keys",
                             "eef": "eef"}[s.kind]].append((t, s))
+        if s.gesture is not None:  # log_sample records it too
+            logged["/gesture"].append((t, s.gesture))
         pose = _pose(rng)
         payloads = {
             "/gesture": GestureReading(1, "start", -1.0, -30.0, 5, 5),
@@ -294,6 +298,40 @@ def test_log_tick_writes_the_messages_of_single_logs_byte_for_byte(tmp_path: Pat
     assert governed[4]["code"] == "FORCE_GATED" and governed[3]["code"] == "FORCE_GATED"
 
 
+def test_log_sample_writes_the_sample_its_gesture_and_truth_byte_for_byte(
+        tmp_path: Path) -> None:
+    """One ``log_sample`` record = the three ``log`` calls the engine made for a sample:
+    the input, its gesture reading (at the tick's time) and its truth (at the sample's)."""
+    g = GestureReading(np.int64(4), "fine", np.float64(-np.inf), -30.0, 1, 15)
+    truth_samples = [
+        Sample(t_ns=900, source="hand", kind="hands", gesture=g,
+               values={"truth": np.array([0.1, -0.2, np.nan]), "left_present": np.array(1.0)}),
+        Sample(t_ns=950, source="op", kind="eef", values={"truth": np.arange(3)}),
+    ]
+    one, ref = Recorder(tmp_path / "one.mcap", metadata={}), Recorder(tmp_path / "ref.mcap",
+                                                                      metadata={})
+    for k, s in enumerate((_samples() + truth_samples) * 5):
+        t = 1_000_000_000 + k * 2_000_000
+        one.log_sample(s, t)
+        ref.log(INPUT_TOPICS[s.kind], t, s)
+        if s.gesture is not None:
+            ref.log("/gesture", t, s.gesture)
+        if "truth" in s.values:
+            ref.log("/operator/truth", s.t_ns, {"position": s.values["truth"]})
+    one.close()
+    ref.close()
+    assert one.error == ref.error == "" and one.dropped == ref.dropped == 0
+    got, got_counts = _mcap_messages(tmp_path / "one.mcap")
+    want, want_counts = _mcap_messages(tmp_path / "ref.mcap")
+    assert got_counts == want_counts
+    assert (want_counts["/gesture"], want_counts["/operator/truth"]) == (10, 10)
+    assert got == want
+    gesture = [json.loads(d) for topic, _, d in got if topic == "/gesture"][1]
+    assert gesture["label"] == 4 and gesture["log_likelihood"] == "-Infinity"
+    truth = [(t, json.loads(d)) for topic, t, d in got if topic == "/operator/truth"]
+    assert truth[1] == (950, {"position": [0, 1, 2]})
+
+
 def test_log_tick_packs_numpy_scalars_as_log_does(tmp_path: Path) -> None:
     """Every tick's grippers and reanchor NumPy scalars (one type pattern for the whole
     batch): recorded as ``log`` records them, not as their raw bytes."""
@@ -404,6 +442,10 @@ def test_log_never_blocks_and_overflow_is_counted(tmp_path: Path) -> None:
     rec = Recorder(tmp_path / "o.mcap", metadata={}, max_queue=2000, backpressure=False)
     time.sleep(0.3)
     os.kill(rec._proc.pid, signal.SIGSTOP)  # the writer stalls (a slow disk)
+    # as in the engine's loop (Session.run_realtime): the heap frozen, so a collection
+    # scans only what the loop allocates, not every module the test session imported
+    gc.collect()
+    gc.freeze()
     try:
         worst = 0.0
         n = 30_000
@@ -413,6 +455,7 @@ def test_log_never_blocks_and_overflow_is_counted(tmp_path: Path) -> None:
             worst = max(worst, time.perf_counter() - t0)
         assert rec.dropped > 0
     finally:
+        gc.unfreeze()
         os.kill(rec._proc.pid, signal.SIGCONT)
     rec.close()
     assert worst < 0.02, f"log() blocked {worst * 1e3:.1f} ms"
