@@ -171,8 +171,9 @@ def _proc_cpu_s(pid: int) -> float:
 def ui_child(out: str, seconds: float, estop: bool) -> None:
     """Run the dashboard on this process's terminal; write the figures to ``out``."""
     from console.app import create_app
+    from console.engine import loop_core
 
-    core = max(os.sched_getaffinity(0))  # the engine's, before the console keeps off it
+    core = loop_core(os.sched_getaffinity(0))  # the engine's (TELEOP_RT_CORE, inherited)
     app = create_app(profile(), engine="process", record=None)
     stats: dict = {}
 

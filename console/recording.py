@@ -263,7 +263,7 @@ def _pack(v: Any) -> Any:
     if t is _ND:
         return ("a", _dt(v.dtype), v.shape, v.tobytes())
     if t is list or t is tuple:
-        return [_pack(x) for x in v]
+        return [x if type(x) is float else _pack(x) for x in v]
     if isinstance(v, np.generic):
         return v.item()
     if isinstance(v, enum.Enum):
@@ -622,11 +622,11 @@ class Recorder:
             vibration: the feedback sinks' (3,) frequencies (Hz), or None without sinks.
             tf: also record ``/tf`` this tick.
         """
-        arrays = (raw.twist, governed.twist, state.q, state.qd, state.eef, state.force,
-                  state.torque)
+        twist, out, q, qd, eef, force, torque = arrays = (
+            raw.twist, governed.twist, state.q, state.qd, state.eef, state.force, state.torque)
         try:
-            f8 = (raw.twist.dtype, governed.twist.dtype, state.q.dtype, state.qd.dtype,
-                  state.eef.dtype, state.force.dtype, state.torque.dtype) == _F8S
+            f8 = (twist.dtype, out.dtype, q.dtype, qd.dtype, eef.dtype, force.dtype,
+                  torque.dtype) == _F8S
         except AttributeError:  # not arrays
             f8 = False
         if not f8:
