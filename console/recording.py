@@ -1224,7 +1224,7 @@ def _sample_messages(topic: str, t_ns: int, packed: tuple) -> Iterator[tuple[str
     gesture = packed[8]
     if gesture is not None:
         yield "/gesture", t_ns, encode_message("/gesture", t_ns,
-                                               dict(zip(_GESTURE_FIELDS, gesture)))
+                                               dict(zip(_GESTURE_FIELDS, gesture, strict=True)))
     truth = packed[4].get("truth")
     if truth is not None:
         sample_ns = packed[1]
