@@ -228,6 +228,7 @@ class Session:
         self.record_path = Path(record) if record else None
         self.recorder: Any = None
         self._opened = False
+        self._homed_at = -1  # self.ticks when the task was last reset and the robot homed
         self._idle_request: IdleLatencyRequest | None = None
 
     # ------------------------------------------------------------------ lifecycle
@@ -252,6 +253,7 @@ class Session:
                 loop_core(os.sched_getaffinity(0))  # the writer keeps off the loop's core
             self._open_recording()
         self.state = self.backend.home(self.task.reset(self._trial_rng()))
+        self._homed_at = self.ticks
         self.mapper.reset(self.state)
         self._hook("session_started", session=self)
 
@@ -285,12 +287,16 @@ class Session:
         return np.random.default_rng([self.seed, self.trial])
 
     def start_trial(self) -> None:
-        """Reset the task (seeded), home the robot, re-anchor, and start scoring."""
+        """Reset the task (seeded by the session's seed and the trial's number), home the
+        robot, re-anchor, and start scoring. The first trial skips the reset only when
+        nothing has ticked since ``open`` set the same scene: a console's operator drives
+        the arm (and may move the object) before pressing ``t``."""
         if self.trial_running:
             return
         assert self.governor is not None
-        if self.trial > 0:
+        if self.trial > 0 or self.ticks != self._homed_at:
             self.state = self.backend.home(self.task.reset(self._trial_rng()))
+            self._homed_at = self.ticks
         self.trial += 1
         self.fsm.reset()
         self.governor.reset_motion()
@@ -359,7 +365,7 @@ class Session:
                     if isinstance(view, TaskView):
                         # ``_value_`` is what ``.value`` returns, without its two calls
                         view = view.on_console(self.fsm.mode._value_, self.mapper.scales(),
-                                               self.safety.code)
+                                               self.safety.code, self.trial)
                     elif view is not None:
                         self._fault(f"task.view returned {type(view).__name__}, not a TaskView")
                         view = None

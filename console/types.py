@@ -262,6 +262,8 @@ class TaskView:
         mode: the mode the operator sees on the console.
         scales: the scale factors shown on the console (e.g. ``eps_a``, ``eps_l``, ``s``).
         safety: the governor status shown on the console.
+        trial: the trial number shown on the console (0 before the first); a new number
+            is a new trial's scene, the task reset and the robot homed.
     """
 
     t_ns: int
@@ -276,12 +278,15 @@ class TaskView:
     mode: str = "STANDBY"
     scales: Mapping[str, float] = field(default_factory=dict)
     safety: Status = Status.OK
+    trial: int = 0
 
-    def on_console(self, mode: str, scales: Mapping[str, float], safety: Status) -> TaskView:
+    def on_console(self, mode: str, scales: Mapping[str, float], safety: Status,
+                   trial: int = 0) -> TaskView:
         """This view with what the console shows filled in (the engine's, every tick;
         ``dataclasses.replace`` costs twice as much)."""
         return TaskView(self.t_ns, self.eef, self.gripper, self.objects, self.goals,
-                        self.targets, self.phase, self.grasped, self.force, mode, scales, safety)
+                        self.targets, self.phase, self.grasped, self.force, mode, scales, safety,
+                        trial)
 
 
 @frozen

@@ -246,6 +246,36 @@ def test_inline_transport_runs_trials_and_takes_commands():
     assert not handle.alive()
 
 
+def test_a_first_trial_after_driving_starts_from_the_task_scene():
+    """The console's operator drives before pressing ``t``: the first trial still starts
+    from the scene ``open`` set (the same seeded reset, the robot homed), as every later
+    trial does; with nothing ticked in between nothing is reset twice."""
+    session = Session(load_profile("profiles/demo-mujoco.toml"), seed=3)
+    session.open()
+    try:
+        scene = session.state
+        for k in range(1500):  # 3 s of the oracle's driving, no trial yet
+            session.tick(k * session.period_ns)
+        moved = session.state
+        assert np.abs(moved.eef[:3, 3] - scene.eef[:3, 3]).max() > 0.05
+        session.start_trial()
+        start = session.state
+        assert np.array_equal(start.q, scene.q) and np.array_equal(start.eef, scene.eef)
+        assert start.objects.keys() == scene.objects.keys()
+        for name, pose in scene.objects.items():
+            assert np.array_equal(start.objects[name], pose), name
+    finally:
+        session.close()
+    fresh = Session(load_profile("profiles/demo-mujoco.toml"), seed=3)
+    fresh.open()
+    try:
+        opened = fresh.state
+        fresh.start_trial()
+        assert fresh.state is opened  # no tick since open: the scene stands as it was set
+    finally:
+        fresh.close()
+
+
 def test_engine_killed_gives_the_parent_a_clear_error():
     handle = start_engine(load_profile(DEMO), transport="process")
     try:
@@ -679,9 +709,9 @@ def test_task_view_on_console_keeps_every_field():
                     {"goal": np.ones(4)}, {"centre": np.ones(3)}, "carry", True,
                     np.array([1.0, 2.0, 3.0]))
     scales = {"s": 2.0}
-    got = view.on_console("COARSE", scales, Status.FORCE_GATED)
-    want = replace(view, mode="COARSE", scales=scales, safety=Status.FORCE_GATED)
-    assert [f.name for f in fields(TaskView)][-3:] == ["mode", "scales", "safety"]
+    got = view.on_console("COARSE", scales, Status.FORCE_GATED, 3)
+    want = replace(view, mode="COARSE", scales=scales, safety=Status.FORCE_GATED, trial=3)
+    assert [f.name for f in fields(TaskView)][-4:] == ["mode", "scales", "safety", "trial"]
     for f in fields(TaskView):
         assert getattr(got, f.name) is getattr(want, f.name), f.name
 

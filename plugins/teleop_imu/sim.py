@@ -158,6 +158,8 @@ class ImuSimSource(InputSource):
         self._events: list[ModeEvent] = []
         self._views: collections.deque = collections.deque()
         self._seen: tuple | None = None
+        self._trial: int | None = None  # the trial number of the last view
+        self._clock_offset = 0  # engine time - the views' robot time (ns)
         self._efference: collections.deque = collections.deque()
         self._stage = "prelude" if self.opts["calibrate"] else "ready"
         self._stage_t = 0.0
@@ -185,6 +187,9 @@ class ImuSimSource(InputSource):
     def observe(self, state: RobotState, view: TaskView) -> None:
         if not getattr(self, "_opened", False):
             self.open()
+        if self._trial is not None and view.trial != self._trial:
+            self._new_trial()
+        self._trial = view.trial
         t = int(state.t_ns)
         self._views.append((t, np.array(state.position, dtype=float),
                             np.array(state.eef[:3, :3], dtype=float), view))
@@ -193,6 +198,18 @@ class ImuSimSource(InputSource):
             self._views.popleft()
         if self._views[0][0] <= cutoff or self._seen is None:
             self._seen = self._views[0]
+
+    def _new_trial(self) -> None:
+        """A new trial's scene (the task reset, the robot homed): forget what was seen,
+        take the ready posture again and start the task afresh (pressing START); a
+        calibration under way goes on."""
+        self._views.clear()
+        self._seen = None
+        self._efference.clear()
+        self._clutching = False
+        self._sub = ""
+        if self._stage in ("start", "task"):
+            self._stage, self._stage_t = "ready", 0.0
 
     # ------------------------------------------------------------------ reading
 
@@ -204,6 +221,9 @@ class ImuSimSource(InputSource):
             self._t0_ns = now_ns
         if now_ns - self._t_ns < self._period_ns:
             return None
+        # engine time (this clock) - robot time (the views'): the efference is kept in the
+        # views' clock, which restarts with every trial and need not start at the engine's
+        self._clock_offset = now_ns - self._views[-1][0] if self._views else 0
         steps = 0
         while now_ns - self._t_ns >= self._period_ns and steps < 20:
             self._t_ns += self._period_ns
@@ -433,7 +453,8 @@ class ImuSimSource(InputSource):
             self._clutching = True
             self._press(ModeEvent.CLUTCH)
             return np.zeros(5)
-        self._efference.append((self._t_ns, (c @ theta_dot)[3:] * dt / self.scale_belief))
+        self._efference.append((self._t_ns - self._clock_offset,
+                                (c @ theta_dot)[3:] * dt / self.scale_belief))
         return theta_dot
 
     def _settled(self, goal: np.ndarray, tol: float) -> bool:

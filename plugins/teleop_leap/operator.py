@@ -159,6 +159,18 @@ class SimOperator:
         self.idle_goal = LEFT_PALM.copy()
         self.idle_next = 0.0
 
+    def new_trial(self) -> None:
+        """A new trial's scene (the task reset, the robot homed): plan it afresh from what
+        is seen from now on. The hands stay where they are; a gesture under way completes
+        (or times out) as it would have."""
+        self.seen.clear()
+        self.history.clear()
+        self.planner = TaskPlanner(self.p)
+        self.clutching = False
+        self.recentre = None
+        self.aim = None
+        self.resume_mode = "COARSE"
+
     # ------------------------------------------------------------------ perception
     def see(self, t_ns: int, seen: Seen) -> None:
         """Record what is visible now; decisions use it ``delay_s`` later."""

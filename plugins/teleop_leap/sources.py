@@ -127,6 +127,7 @@ class LeapSimSource(_HandsSource):
         self._prev_ns: int | None = None
         self._frame_id = 0
         self._pending: TaskView | None = None
+        self._trial: int | None = None  # the trial number of the last view
         self._dropout_rng = self.context.rng("leap-sim/dropout")
         self._lost_until = -1
         self.dropouts = 0
@@ -136,6 +137,9 @@ class LeapSimSource(_HandsSource):
         self._open = False
 
     def observe(self, state: RobotState, view: TaskView) -> None:
+        if self._trial is not None and view.trial != self._trial:
+            self.operator.new_trial()
+        self._trial = view.trial
         self._pending = view
 
     def wants_view(self, now_ns: int) -> bool:

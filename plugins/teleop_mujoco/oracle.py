@@ -3,7 +3,8 @@
 They see only the task's ``TaskView`` (what a person at the table sees) and emit samples
 of kind ``"eef"`` with values ``{"twist": (6,) [ω, v] at the TCP in B (rad/s, m/s),
 "gripper": (1,) closure 0 open .. 1 closed}``; a sample carries ``ModeEvent.START``
-whenever the console shows STANDBY (the first sample, and after every trial restart).
+whenever the console shows STANDBY (the first sample, and after every trial restart);
+a view with a new trial number starts a new plan.
 
 The plan is picked from what the view shows:
 - an object and a goal circle (``pick-place``): approach above the object, descend, close,
@@ -260,7 +261,7 @@ class OracleSource(InputSource):
         self._rng = self.context.rng("oracle")
         self._views: collections.deque[TaskView] = collections.deque()
         self._plan: _Plan | None = None
-        self._last_view_t: int | None = None
+        self._trial: int | None = None  # the trial number of the last view
         self._next_ns: int | None = None
         self._last_ns: int | None = None
         self._last_sample_ns: int | None = None
@@ -281,11 +282,11 @@ class OracleSource(InputSource):
         self._opened = False
 
     def observe(self, state: RobotState, view: TaskView) -> None:
-        """See the scene; a view whose time went backwards starts a new trial's plan."""
-        if self._last_view_t is not None and view.t_ns < self._last_view_t:
+        """See the scene; a view of a new trial (its number changed) starts a new plan."""
+        if self._trial is not None and view.trial != self._trial:
             self._views.clear()
             self._plan = None
-        self._last_view_t = view.t_ns
+        self._trial = view.trial
         self._views.append(view)
         horizon = self._delay_ns
         while len(self._views) > 1 and self._views[1].t_ns <= view.t_ns - horizon:
