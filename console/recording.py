@@ -13,7 +13,8 @@ How writing stays off the tick (measured in ``bench/recording.py``):
   (commands, joints, EEF, tf, wrench, vibration) go through ``Recorder.log_tick``, which
   does as little as it can in the tick (≈3 µs in the loop, where the physics step
   leaves the caches cold): one check of the seven arrays' dtypes, one ``bytes.join`` of
-  their data into the batch, five scalars appended as they are to one flat list; what
+  their data appended to the batch's one ``bytearray`` (not a string per tick kept to the
+  hand-over: ≈2 % of the tick), five scalars appended as they are to one flat list; what
   seldom changes (the arrays' shapes, the contact names, the status code) only when it
   changes. At the hand-over the scalars' types are checked once for the batch (NumPy
   scalars are packed as ``log`` packs them), the batch is marshalled in one call and
@@ -422,7 +423,7 @@ class Recorder:
         # attribute access in the log calls goes through it (a test holds the count).
         self._room = -1           # messages the calls may add before _admit runs again
         self._ticks: list = []    # the batch's log_tick scalars, _TICK_FIELDS per tick ...
-        self._arrays: list = []   # ... and their arrays: float64 bytes, one string per tick
+        self._arrays = bytearray()  # ... and their arrays: float64 bytes, tick after tick
         self._batch: list = []    # the batch's other records, each placed among the ticks
         self._check_t = 0         # look at the wall clock at the first call at this log time
         self._tick_bytes = -1     # bytes of one log_tick's arrays at the shapes last sent
@@ -642,7 +643,7 @@ class Recorder:
             data = b"".join([a.tobytes() for a in arrays])  # C order
         if len(data) != self._tick_bytes:
             self._new_shapes(arrays, len(data))
-        self._arrays.append(data)
+        self._arrays += data
         contacts = state.contacts
         if contacts is not self._contacts and (contacts or self._names):
             self._new_contacts(contacts)  # (an empty set is a new object each time)
@@ -785,11 +786,11 @@ class Recorder:
                 ticks = _packed_ticks(ticks)
             # marshal version 4: an object met again (a name, a shape) is a reference
             blob = _dumps((self._batch, ticks))
-            floats = b"".join(self._arrays)
+            floats = self._arrays
             n = self._nbuf
             self._batch = []
             self._ticks = []
-            self._arrays = []
+            self._arrays = bytearray()
             self._nbuf = 0
             self._queued += n
             # header, records and the arrays' bytes: three items of one writev, not joined
