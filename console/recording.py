@@ -287,7 +287,7 @@ def _pack(v: Any) -> Any:
 _TICK_FIELDS = 5
 """A log_tick's scalars in a batch: t_ns, raw gripper, reanchor, governed gripper, gripper
 opening."""
-_SHAPES, _CONTACTS, _CODE, _EXTRAS, _SAMPLE = (
+_SHAPES, _CONTACTS, _CODE, _EXTRAS, _INPUT = (
     "#shapes", "#contacts", "#code", "#extras", "#sample")
 """Tags of batch records: the tick arrays' shapes, the contact names and the status code
 from this tick on (sent when they change), a tick's vibration and /tf objects, an input
@@ -762,7 +762,7 @@ class Recorder:
         n = 1 + (sample.gesture is not None) + ("truth" in sample.values)
         if self._room < n and not self._admit(t_ns, n, "log_sample()"):
             return
-        self._batch.append((len(self._ticks), _SAMPLE,
+        self._batch.append((len(self._ticks), _INPUT,
                             INPUT_TOPICS.get(sample.kind, "/input/other"), t_ns,
                             _pack_sample(sample)))
         self._room -= n
@@ -1277,7 +1277,7 @@ class TickStream:
             self.names = r[2]
         elif kind == _CODE:
             self.code = r[2]
-        elif kind == _SAMPLE:  # Recorder.log_sample
+        elif kind == _INPUT:  # Recorder.log_sample
             yield from _sample_messages(*r[2:])
         else:  # Recorder.log
             _, topic, t_ns, packed = r
