@@ -36,6 +36,11 @@ from typing import Any
 
 import numpy as np
 
+try:  # the thread's CPU time and context switches (Linux): hangs told from stalls
+    from resource import RUSAGE_THREAD, getrusage
+except ImportError:  # pragma: no cover - not Linux
+    RUSAGE_THREAD = None
+
 from console.errors import ConsoleError, EngineError
 from console.interfaces import InputSource, Mapper, PluginContext, Task
 from console.modes import ModeMachine
@@ -216,6 +221,10 @@ class Session:
         self.tick_ns = np.zeros(RING, dtype=np.int64)
         self.deadline_misses = 0
         self.misses: collections.deque[DeadlineMiss] = collections.deque(maxlen=MISS_RING)
+        self.stalls = 0
+        """Plugin calls past ``hang_s`` that were the machine's, not the plugin's."""
+        self._tick_usage: Any = None  # the loop thread's rusage at this tick's start
+        self._stall_run = 0  # stalls in the events' last line
         self.stage_ns: dict[str, int] | None = (
             dict.fromkeys(("inputs", "fsm", "mapper", "governor", "backend", "task", "record"),
                           0) if stage_timing else None)
@@ -331,8 +340,34 @@ class Session:
             return fallback
         elapsed = _clock() - t0
         if elapsed > self.hang_s:
-            self._fault(f"{who} hung {elapsed * 1e3:.1f} ms (> {self.hang_s * 1e3:.1f} ms)")
+            self._overran(who, elapsed)
         return out
+
+    def _overran(self, who: str, elapsed: float) -> None:
+        """A call took longer than ``hang_s``: a hang (PLUGIN_FAULT), unless the thread
+        was kept from its CPU. In a real-time loop the thread's usage at the tick's start
+        tells: a call that neither slept (no voluntary context switch) nor ran on the CPU
+        for ``hang_s`` since then spent the time preempted, or on a virtual CPU the host
+        had stopped (steal time is not the thread's CPU time); that stall is recorded, and
+        counted in ``stalls``, but blames no plugin."""
+        at_start = self._tick_usage
+        if at_start is not None:
+            now = getrusage(RUSAGE_THREAD)
+            cpu_s = (now.ru_utime + now.ru_stime) - (at_start.ru_utime + at_start.ru_stime)
+            if now.ru_nvcsw == at_start.ru_nvcsw and cpu_s <= self.hang_s:
+                self.stalls += 1
+                what = (f"{who} took {elapsed * 1e3:.1f} ms, {cpu_s * 1e3:.1f} ms of it on "
+                        f"the CPU (the machine ran other work)")
+                if self.events and self.events[-1].startswith("stall"):  # one line a run
+                    self._stall_run += 1
+                    self.events[-1] = f"stall ×{self._stall_run}: {what}"
+                else:
+                    self._stall_run = 1
+                    self.events.append(f"stall: {what}")
+                self._log_event("stall", {"call": who, "elapsed_ms": elapsed * 1e3,
+                                          "cpu_ms": cpu_s * 1e3})
+                return
+        self._fault(f"{who} hung {elapsed * 1e3:.1f} ms (> {self.hang_s * 1e3:.1f} ms)")
 
     def _fault(self, reason: str) -> None:
         assert self.governor is not None
@@ -739,6 +774,8 @@ class Session:
                 start = t0 + k * self.period_ns
                 deadline = start + self.period_ns
                 t_tick = time.monotonic_ns()
+                if RUSAGE_THREAD is not None:
+                    self._tick_usage = getrusage(RUSAGE_THREAD)
                 self.tick(t_tick)
                 t_between = time.monotonic_ns()
                 if between is not None:
@@ -756,6 +793,7 @@ class Session:
                 else:
                     time.sleep((deadline - now) / 1e9)
         finally:
+            self._tick_usage = None
             gc.unfreeze()
 
 

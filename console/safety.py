@@ -56,7 +56,9 @@ SAFETY_OPTIONS = (
     Option("joint_margin_rad", "float", 0.1, "no motion toward a joint limit closer than this "
            "(rad)", min=0.0, max=1.0),
     Option("plugin_timeout_s", "float", 0.02, "a plugin call longer than this is a hang (s); "
-           "headless and in-process engines allow at least 0.25 s", min=0.0005, max=10.0),
+           "headless and in-process engines allow at least 0.25 s; in a real-time loop, "
+           "time the machine kept the call from its CPU is a stall, not a hang",
+           min=0.0005, max=10.0),
 )
 """What the ``[safety]`` profile section accepts."""
 

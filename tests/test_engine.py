@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -38,8 +40,8 @@ SEEN = []
 class Faulty(Mapper):
     name = "faulty"
     description = "misbehaves at a given tick"
-    options = (Option("how", "str", "raise", "raise | hang | garbage | nan",
-                      choices=("raise", "hang", "garbage", "nan")),
+    options = (Option("how", "str", "raise", "raise | hang | spin | busy | garbage | nan",
+                      choices=("raise", "hang", "spin", "busy", "garbage", "nan")),
                Option("at", "int", 50, "tick at which to misbehave", min=0))
 
     def reset(self, state):
@@ -51,8 +53,13 @@ class Faulty(Mapper):
             how = self.opts["how"]
             if how == "raise":
                 raise RuntimeError("boom")
-            if how == "hang":
+            if how == "hang":  # blocked
                 time.sleep(0.3)
+            if how in ("spin", "busy"):  # on the CPU: 0.3 s (a hang) or 5 ms (work)
+                t, wall = time.thread_time(), time.perf_counter()
+                while time.thread_time() - t < (0.3 if how == "spin" else 0.005):
+                    pass
+                SEEN.append((how, time.perf_counter() - wall))
             if how == "garbage":
                 return "not a command"
             if how == "nan":
@@ -334,6 +341,65 @@ def test_hang_past_two_deadlines_latches_in_an_engine_process(faulty_dir: Path):
     assert Status.PLUGIN_FAULT in session.safety.latched
     assert "hung" in session.safety.message and "> 4.0 ms" in session.safety.message
     session.close()
+
+
+def _realtime_session(how: str, faulty_dir: Path) -> Session:
+    text = DEMO.read_text().replace('plugin = "passthrough"',
+                                    f'plugin = "faulty"\nhow = "{how}"\nat = 20')
+    profile = parse_profile(text, path=faulty_dir / "p.toml", plugins_dir=faulty_dir)
+    session = Session(profile, plugins_dir=faulty_dir, realtime=True, own_process=True)
+    session.open()
+    session.start_trial()
+    return session
+
+
+@pytest.mark.parametrize("how", ["hang", "spin"])
+def test_a_call_that_sleeps_or_computes_past_the_timeout_is_a_hang_in_real_time(
+        how: str, faulty_dir: Path):
+    """Real-time loop, plugin_timeout_s 20 ms: blocked 300 ms, or 300 ms on the CPU."""
+    session = _realtime_session(how, faulty_dir)
+    session.run_realtime(until=lambda: session.ticks >= 40)
+    assert Status.PLUGIN_FAULT in session.safety.latched
+    assert "mapper hung" in session.safety.message
+    assert not any(re.match(r"stall( ×\d+)?: mapper", e) for e in session.events)
+    session.close()
+
+
+STALL = """
+import json, os, subprocess, sys, time
+from pathlib import Path
+sys.path.insert(0, os.getcwd())
+from tests.test_engine import _realtime_session
+core = sorted(os.sched_getaffinity(0))[0]
+os.sched_setaffinity(0, {core})
+session = _realtime_session("busy", Path(sys.argv[1]))
+other = subprocess.Popen([sys.executable, "-c", "import time\\nt = time.monotonic()\\n"
+                          "while time.monotonic() - t < 20: pass"])  # (on the same core)
+os.nice(19)  # this process: the machine gives the core to the other one
+try:
+    session.run_realtime(until=lambda: session.ticks >= 25)
+finally:
+    other.kill()
+busy_s = [s for how, s in sys.modules["teleop_local_faulty"].SEEN if how == "busy"]
+print(json.dumps({"latched": sorted(c.name for c in session.safety.latched),
+                  "stalls": session.stalls, "events": list(session.events), "busy_s": busy_s}))
+"""
+
+
+def test_a_call_kept_from_its_cpu_is_a_stall_not_a_hang(faulty_dir: Path):
+    """5 ms of work while another process has the core (this one at nice 19): the call
+    takes far past plugin_timeout_s on the wall clock, but it neither slept nor computed
+    that long, so no plugin is blamed; the stall is counted and shown."""
+    run = subprocess.run([sys.executable, "-c", STALL, str(faulty_dir)], capture_output=True,
+                         text=True, timeout=120, cwd=Path(__file__).resolve().parent.parent)
+    assert run.returncode == 0, run.stderr
+    out = json.loads(run.stdout.strip().splitlines()[-1])
+    (busy_s,) = out["busy_s"]  # the mapper's own clock: its call's wall time
+    assert busy_s > 0.020 and out["latched"] == [] and out["stalls"] >= 1, out
+    lines = [e for e in out["events"] if re.match(r"stall( ×\d+)?: ", e)]
+    assert lines, out["events"]  # one line for each run of stalls, the latest in it
+    took, cpu = (float(x) for x in re.findall(r"([0-9.]+) ms", lines[-1]))
+    assert took > 20.0 and cpu <= 20.0, lines
 
 
 def test_viewer_request_on_a_backend_without_one_is_reported_not_fatal():
