@@ -348,7 +348,8 @@ class Session:
         was kept from its CPU. In a real-time loop the thread's usage at the tick's start
         tells: a call that neither slept (no voluntary context switch) nor ran on the CPU
         for ``hang_s`` since then spent the time preempted, or on a virtual CPU the host
-        had stopped (steal time is not the thread's CPU time); that stall is recorded, and
+        had stopped (with paravirtual steal accounting, steal time is not the thread's CPU
+        time; without it a stall still counts as a hang); that stall is recorded, and
         counted in ``stalls``, but blames no plugin."""
         at_start = self._tick_usage
         if at_start is not None:
