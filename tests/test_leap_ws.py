@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import sys
 import threading
 import time
 
@@ -75,6 +76,18 @@ class FakeLeapService:
     def close(self) -> None:
         self._stop.set()
         self._thread.join(5.0)
+
+
+@pytest.fixture(autouse=True)
+def short_gil_switch():
+    """The peer service runs in a thread of this process, so a ``read()`` may wait for the
+    GIL up to one switch interval: 5 ms by default, the very bound the reads are held to
+    (a read measured 5.1 ms once, on a loaded host). At 0.5 ms that wait stays far below
+    it, and a read that waited on the socket (a frame every ≈ 9 ms) still would not."""
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(0.0005)
+    yield
+    sys.setswitchinterval(old)
 
 
 @pytest.fixture
