@@ -36,6 +36,8 @@ def main(profile_name: str = "demo-mujoco", minutes: int = 60) -> dict:
     from console.profiles import load_profile
     from console.recording import open_reader
 
+    if minutes <= SETTLED_MIN:
+        raise SystemExit(f"bench/rss.py: MINUTES must be more than {SETTLED_MIN}, got {minutes}")
     folder = Path(tempfile.mkdtemp(prefix="bench-rss-"))
     path = folder / "session.mcap"
     session = Session(load_profile(profile_name), seed=0, record=path)
@@ -46,9 +48,9 @@ def main(profile_name: str = "demo-mujoco", minutes: int = 60) -> dict:
     t0 = time.perf_counter()
     for minute in range(1, minutes + 1):
         for _ in range(per_minute):
-            if not session.trial_running or session.task_done:
-                if session.trial_running:
-                    session.stop_trial()
+            if session.task_done and session.trial_running:
+                session.stop_trial()
+            if not session.trial_running:
                 session.start_trial()
             session.tick(session.ticks * session.period_ns)
         rows.append((minute, rss_mb(), rss_mb(writer)))
