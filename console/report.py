@@ -3,7 +3,9 @@
 For every recording: its state (complete, incomplete, damaged: each problem on a line),
 the session (profile, seed), and every trial result it holds; across files the paper's
 Table 6 scoreboard (ratio, trial, touch, boundary, time, best marked ``*``), per-phase
-times, max force, time over ``F_threshold``, FORCE_STOPs and safety events. A damaged or
+times, max force, time over ``F_threshold``, FORCE_STOPs, safety events and the loop's
+stalls (plugin calls the machine held past the timeout: the engine's ``stall``
+events). A damaged or
 truncated file is reported with what could be read (forces and safety events come from
 the streams when no result was recorded). ``--plot DIR`` writes PNG figures per file:
 EEF path vs the operator's hand path, the force profile with the ``F_threshold`` /
@@ -116,12 +118,15 @@ def analyse(path: str | Path) -> dict[str, Any]:
     trials, eef, eef_t, hand, force_t, force, eef_mode = [], [], [], [], [], [], []
     mode = "STANDBY"
     safety_events: dict[str, int] = {}
+    stalls = 0  # plugin calls the machine held past plugin_timeout_s (engine "stall" events)
     prev_active: set[str] = set()
     t0 = rec.t_start_ns
     for m in rec.messages(["/trial/result", "/robot/eef", "/operator/truth", "/robot/wrench",
-                           "/safety", "/mode"]):
+                           "/safety", "/mode", "/trial/events"]):
         p = m.payload
-        if m.topic == "/trial/result":
+        if m.topic == "/trial/events":
+            stalls += p.get("event") == "stall"
+        elif m.topic == "/trial/result":
             trials.append(_trial_row(p))
         elif m.topic == "/robot/eef":
             pos = _eef_position(p)
@@ -154,7 +159,7 @@ def analyse(path: str | Path) -> dict[str, Any]:
     streams = {
         "max_force_n": round(max(force), 6) if force else None,
         "time_over_threshold_s": round(sum(period for f in force if f >= ft), 6),
-        "safety_events": dict(sorted(safety_events.items())),
+        "safety_events": dict(sorted(safety_events.items())), "loop_stalls": stalls,
         "eef_samples": len(eef), "hand_samples": len(hand),
     }
     return {**out, "status": status, "damage": list(rec.damage), "session": session,
@@ -228,7 +233,8 @@ def _text(files: list[dict], rows: list[dict]) -> str:
             mf = st["max_force_n"]
             out.append(f"  streams: max |F| {'-' if mf is None else f'{mf:.1f} N'}, "
                        f"over {s['f_threshold_n']:g} N for {st['time_over_threshold_s']:.3f} s, "
-                       f"safety events {st['safety_events'] or 'none'}")
+                       f"safety events {st['safety_events'] or 'none'}, "
+                       f"loop stalls {st['loop_stalls']}")
         if not f["trials"] and f["status"] != "unreadable":
             out.append("  no trial result recorded (the trial did not finish in this file)")
     if rows:

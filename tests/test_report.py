@@ -14,6 +14,7 @@ from console import report
 from console.cli import main as teleop
 from console.engine import run_headless
 from console.profiles import load_profile
+from console.recording import Recorder
 
 
 def _args(*files: Path, json_out: bool = True, plot: Path | None = None) -> argparse.Namespace:
@@ -57,6 +58,23 @@ def test_scoreboard_matches_the_engine_results(recordings, capsys) -> None:
     text = capsys.readouterr().out
     assert "ratio   trial  touch  boundary  time" in text
     assert text.count("*") == 1 and "phases reach" in text
+
+
+def test_loop_stalls_are_counted_from_the_engines_events(tmp_path: Path, recordings,
+                                                        capsys) -> None:
+    """The engine's ``stall`` events (``/trial/events``) are counted; runs without any
+    say 0."""
+    path = tmp_path / "stalls.mcap"
+    with Recorder(path, metadata={"profile_name": "demo-point"}) as rec:
+        for k, call in enumerate(("backend.step", "input hand")):
+            rec.log("/trial/events", 1_000_000 * (k + 1),
+                    {"event": "stall", "call": call, "elapsed_ms": 27.4, "cpu_ms": 0.3})
+        rec.log("/trial/events", 5_000_000, {"event": "operator", "command": "estop"})
+    assert report.run(_args(path, recordings[0][0])) == 0
+    files = json.loads(capsys.readouterr().out)["files"]
+    assert [f["streams"]["loop_stalls"] for f in files] == [2, 0]
+    assert report.run(_args(path, json_out=False)) == 0
+    assert "loop stalls 2" in capsys.readouterr().out
 
 
 def test_missing_and_non_mcap_files_are_unreadable(tmp_path: Path, recordings, capsys) -> None:
