@@ -7,8 +7,7 @@ times, max force, time over ``F_threshold``, FORCE_STOPs, safety events and the 
 stalls (plugin calls the machine held past the timeout: the engine's ``stall`` events). A
 damaged or truncated file is reported with what could be read (forces and safety events
 come from the streams when no result was recorded). ``--plot DIR`` writes PNG figures per
-file:
-EEF path vs the operator's hand path, the force profile with the ``F_threshold`` /
+file: EEF path vs the operator's hand path, the force profile with the ``F_threshold`` /
 ``F_max`` lines, and the histogram of per-tick EEF step sizes (the gesture paper's
 Fig. 16), with matplotlib (the ``plot`` extra).
 """
