@@ -69,7 +69,8 @@ def main(profile_name: str = "demo-mujoco", minutes: int = 60) -> dict:
     return {"profile": profile_name, "minutes": minutes, "trials": trials, "wall_s": wall_s,
             "rows": rows, "engine_growth_mb_per_h": (e1 - e0) / hours,
             "writer_growth_mb_per_h": (w1 - w0) / hours, "file_mb": size_mb,
-            "chunks": chunks,  # (from minute SETTLED_MIN on: their share of the session)
+            "chunks": chunks,
+            # per chunk written from minute SETTLED_MIN on (their share of the session's)
             "writer_kb_per_chunk": (w1 - w0) * 1e3 / (chunks * (m1 - m0) / minutes),
             "complete": recording.complete, "damage": list(recording.damage)}
 
