@@ -29,7 +29,7 @@ import subprocess
 import threading
 import time
 import traceback
-from collections.abc import Callable, Collection
+from collections.abc import Callable, Collection, Iterable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -569,6 +569,21 @@ class Session:
         else:
             raise EngineError(f"unknown operator command {kind!r}")
 
+    def between_ticks(self, commands: Iterable[OperatorCommand]) -> bool:
+        """What a console's engine does after each tick: apply the operator's commands
+        (a bad one goes to ``events``), then end a trial whose task is done. Replaying a
+        console session repeats exactly this. True when a command was applied."""
+        applied = False
+        for cmd in commands:
+            try:
+                self.apply(cmd)
+            except ConsoleError as exc:
+                self.events.append(str(exc))
+            applied = True
+        if self.task_done and self.trial_running:
+            self.stop_trial()
+        return applied
+
     def _set_keyboard(self, on: bool) -> None:
         if on and self._kb is None:
             src = self._make("input", PluginSpec("keyboard", self._defaults("input", "keyboard")),
@@ -953,17 +968,13 @@ def _serve(session: Session, commands: Callable[[], OperatorCommand | None],
             urgent[0] = False
             if viewer is not None:
                 viewer.sync()
+        pending = []
         while (cmd := commands()) is not None:
             if cmd.kind == "quit":
                 quit_flag[0] = True
                 break
-            try:
-                session.apply(cmd)
-            except ConsoleError as exc:
-                session.events.append(str(exc))
-            urgent[0] = True
-        if session.task_done and session.trial_running:
-            session.stop_trial()
+            pending.append(cmd)
+        urgent[0] = session.between_ticks(pending) or urgent[0]
 
     session.open()
     try:

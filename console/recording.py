@@ -1527,6 +1527,21 @@ class Recording:
                 if isinstance(payload, dict):
                     yield Message(topic, log_time, payload)
 
+    def log_times(self, topic: str) -> list[int]:
+        """Log times (ns) of one topic's messages in the readable chunks, in file order,
+        without decoding them (e.g. ``/command/raw``: one per engine tick)."""
+        ids = {cid for cid, (t, _) in self.channels.items() if t == topic}
+        out: list[int] = []
+        for start, end, kept in self._chunks:
+            raw = kept
+            if raw is None:
+                try:
+                    _, raw = _parse_chunk(self._data[start:end])
+                except Exception:  # noqa: BLE001 - checked at open; the bytes are ours
+                    continue
+            out.extend(t for cid, t, _ in _chunk_messages(raw) if cid in ids)
+        return out
+
     def samples(self, role: str | None = None) -> list[tuple[int, Sample]]:
         """Recorded input samples as (engine tick time ns, ``Sample``), in file order.
 

@@ -8,7 +8,9 @@ as the CWR paper built its scale tables.
 
 ``teleop replay FILE [--profile P] [--set KEY=VALUE]… [--record OUT] [--json]`` runs one
 headless trial that way, records it (beside the original by default) and prints the
-original and the new result side by side.
+original and the new result side by side. A console session (one with operator commands)
+is replayed whole: at its recorded tick times, with the operator's commands applied after
+the ticks they followed, so each of its trials is compared with its original.
 """
 
 from __future__ import annotations
@@ -175,7 +177,9 @@ def replay_plan(file: str | Path, *, profile: str | None = None,
     task = s.get("task") or (original or {}).get("task")
     if task and task != prof.task.plugin and profile is None:
         prof = prof.with_task(task)
-    recorded_roles = sorted({smp.source for _, smp in rec.samples()})
+    commands = recorded_commands(rec)
+    recorded_roles = sorted({smp.source for _, smp in rec.samples()}
+                            - ({"keyboard"} if commands else set()))
     if not recorded_roles:
         raise RecordingError(f"{file}: no input samples recorded; nothing to replay")
     roles = list(prof.inputs)
@@ -204,8 +208,60 @@ def replay_plan(file: str | Path, *, profile: str | None = None,
         duration = float(s["duration_s"])
     elif stop_ns is not None:
         duration = stop_ns / 1e9 + period  # the recorded trial's last tick, inclusive
+    ticks = rec.log_times("/command/raw") if commands else []
+    if commands and not ticks:
+        raise RecordingError(f"{file}: operator commands but no engine ticks recorded "
+                             "(/command/raw); nothing to replay them against")
     return {"profile": prof, "seed": seed, "duration_s": duration, "original": original,
-            "recording": rec, "roles": mapping}
+            "originals": results, "recording": rec, "roles": mapping,
+            "commands": commands, "ticks": ticks}
+
+
+def recorded_commands(rec: Any) -> dict[int, list[Any]]:
+    """The operator's commands of a console session, by the log time (ns) of the tick
+    after which the engine applied them (``/trial/events`` ``operator``); {} for a
+    headless run.
+
+    Raises:
+        RecordingError: a command's value cannot be read back.
+    """
+    import ast
+
+    from console.engine import OperatorCommand
+
+    out: dict[int, list[Any]] = {}
+    for m in rec.messages(["/trial/events"]):
+        if m.payload.get("event") != "operator":
+            continue
+        kind, text = m.payload.get("command"), m.payload.get("value", "None")
+        try:
+            value = ast.literal_eval(text)
+        except (ValueError, SyntaxError) as exc:
+            raise RecordingError(f"{rec.path}: operator command {kind!r} at "
+                                 f"{m.log_time_ns / 1e9:.3f} s has an unreadable value "
+                                 f"{text!r}") from exc
+        out.setdefault(m.log_time_ns, []).append(OperatorCommand(str(kind), value))
+    return out
+
+
+def replay_session(plan: dict[str, Any], record: str | Path | None) -> list[dict[str, Any]]:
+    """Replay a console session: tick at the recorded tick times and apply the operator's
+    commands after the ticks they followed, as the console's engine did (trials started,
+    stopped and ended by their task, scales set, e-stops), headless. Returns each trial's
+    result dict in order."""
+    from console.engine import Session
+
+    session = Session(plan["profile"], seed=plan["seed"], record=record)
+    commands = plan["commands"]
+    try:
+        session.open()
+        for t_ns in plan["ticks"]:
+            session.tick(t_ns)
+            session.between_ticks(commands.get(t_ns, ()))
+    finally:
+        session.close()
+    return [{"trial": i + 1, "scale": scale, **r.to_dict()}
+            for i, (scale, r) in enumerate(session.results)]
 
 
 def _json_dict(v: str | None) -> dict:
@@ -266,23 +322,42 @@ def run(args: argparse.Namespace) -> int:
                                                                 args.set)
     if out.resolve() == Path(args.file).resolve():
         raise ConsoleError("--record must not overwrite the recording being replayed")
-    result = run_headless(plan["profile"], seed=plan["seed"], duration_s=plan["duration_s"],
-                          record=out)
-    cmp = compare(plan["original"], result)
+    if plan["commands"]:  # a console session: its ticks and operator commands
+        replays = replay_session(plan, out)
+        originals = plan["originals"]
+    else:
+        replays = [run_headless(plan["profile"], seed=plan["seed"],
+                                duration_s=plan["duration_s"], record=out)]
+        originals = [plan["original"]]
+    trials = []
+    for i in range(max(len(originals), len(replays))):
+        orig = originals[i] if i < len(originals) else None
+        new = replays[i] if i < len(replays) else {}
+        trials.append({"trial": i + 1, "original": orig, "replay": new,
+                       **compare(orig, new)})
+    last = trials[-1] if trials else {"original": None, "replay": {}, "same": False,
+                                      "differences": {"original": "no trial recorded"}}
     payload = {"file": str(args.file), "profile": plan["profile"].name,
                "overrides": list(args.set), "seed": plan["seed"], "roles": plan["roles"],
-               "original": plan["original"], "replay": result, "recording": str(out), **cmp}
+               "console_session": bool(plan["commands"]), "trials": trials,
+               "original": last["original"], "replay": last["replay"],
+               "recording": str(out), "same": all(t["same"] for t in trials) and bool(trials),
+               "differences": last["differences"]}
     if args.json:
         print(json.dumps(payload))
-    else:
-        orig = plan["original"] or {}
-        print(f"replay of {args.file} through {plan['profile'].name}"
-              f"{' with ' + ' '.join(args.set) if args.set else ''} (seed {plan['seed']})")
-        print(f"{'':>20}  {'original':>12}  {'replay':>12}")
+        return 0
+    how = (f"{len(plan['ticks'])} recorded ticks and "
+           f"{sum(map(len, plan['commands'].values()))} operator commands"
+           if plan["commands"] else "one headless trial")
+    print(f"replay of {args.file} through {plan['profile'].name}"
+          f"{' with ' + ' '.join(args.set) if args.set else ''} (seed {plan['seed']}): {how}")
+    for t in trials:
+        orig, new = t["original"] or {}, t["replay"]
+        print(f"trial {t['trial']:<14}  {'original':>12}  {'replay':>12}")
         for k in (*COMPARED, "max_force_n", "force_stops"):
-            print(f"{k:>20}  {orig.get(k, '-')!s:>12}  {result.get(k, '-')!s:>12}")
-        print("identical" if cmp["same"] else f"differs in {', '.join(cmp['differences'])}")
-        print(f"recorded beside it: {out}")
+            print(f"{k:>20}  {orig.get(k, '-')!s:>12}  {new.get(k, '-')!s:>12}")
+        print("  identical" if t["same"] else f"  differs in {', '.join(t['differences'])}")
+    print(f"recorded beside it: {out}")
     return 0
 
 
