@@ -27,7 +27,8 @@ they are: one ``Recorder.log_tick`` per tick, plus ``log_sample`` for the inputs
 again, ``timed`` (as ``engine``, with the recorder's calls timed; only for the CPU spent in
 them, so the clock's own cost stays out of the overhead).
 
-Run: ``.venv/bin/python bench/recording.py [PROFILE] [TICKS]``.
+Run: ``.venv/bin/python bench/recording.py [PROFILE] [TICKS]``; without a profile it measures
+each of ``PROFILES`` in turn and ends with a summary line per profile.
 """
 
 from __future__ import annotations
@@ -192,9 +193,14 @@ def main(profile_name: str = "demo-mujoco", ticks: int = 30_000) -> dict:
     }
 
 
-if __name__ == "__main__":
-    args = sys.argv[1:]
-    res = main(args[0] if args else "demo-mujoco", int(args[1]) if len(args) > 1 else 30_000)
+PROFILES = ("demo-mujoco", "demo-leap", "demo-imu")
+"""Measured when no profile is given: the MuJoCo arm with its oracle operator (the
+cheapest tick, so the largest share), the gesture scheme (the console's default) and
+the IMU-CWR scheme."""
+
+
+def report(res: dict) -> None:
+    """Print one profile's figures."""
     print(f"profile {res['profile']}: blocks of {BLOCK} ticks in one session, "
           f"off / engine / off / timed in turn ({res['ticks_off']} / {res['ticks_engine']} / "
           f"{res['ticks_timed']} ticks)")
@@ -223,3 +229,18 @@ if __name__ == "__main__":
           f"close drained in {res['close_drain_s']:.2f} s")
     before, after = (", ".join(f"{x:.2f}" for x in res[k]) for k in ("load_before", "load_after"))
     print(f"  load average (1, 5, 15 min) before {before}; after {after}")
+
+
+if __name__ == "__main__":
+    args = sys.argv[1:]
+    ticks = int(args[1]) if len(args) > 1 else 30_000
+    results = [main(name, ticks) for name in (args[:1] or PROFILES)]
+    for res in results:
+        report(res)
+    if len(results) > 1:
+        print("summary (target: overhead <= 10 %):")
+        for res in results:
+            print(f"  {res['profile']:<12} overhead wall "
+                  f"{res['overhead_wall_engine'] * 100:+5.1f} %  on a "
+                  f"{res['tick_wall_us_off']:5.1f} us tick; "
+                  f"{res['mb_per_minute']:.2f} MB per minute")
