@@ -169,15 +169,18 @@ def test_plan_errors_are_clear(tmp_path: Path) -> None:
 
 def test_replay_of_a_console_session_reproduces_each_trial(tmp_path: Path, capsys) -> None:
     """A console session as the console's engine runs it (real-time ticks with their
-    jitter, driving before the first trial, trials started and stopped by the operator, a
-    scale set between them) is replayed at its recorded ticks with its operator's
-    commands: every trial's result is reproduced; another scale changes the motion."""
+    jitter, driving before the first trial, a trial its task ends, a scale set, a trial
+    with an e-stop and a recovery that the operator stops) is replayed at its recorded
+    ticks with its operator's commands: every trial's result is reproduced; another scale
+    changes them."""
     from console.engine import OperatorCommand, Session, _serve
 
     src = tmp_path / "console.mcap"
-    script = {150: OperatorCommand("trial"), 700: OperatorCommand("trial"),
-              800: OperatorCommand("set_scale", ("scale", 0.5)),
-              900: OperatorCommand("trial"), 1500: OperatorCommand("quit")}
+    script = {150: OperatorCommand("trial"),  # done by itself ≈ 820 ticks later
+              1100: OperatorCommand("set_scale", ("scale", 0.5)),
+              1200: OperatorCommand("trial"), 1400: OperatorCommand("estop"),
+              1450: OperatorCommand("recover"), 1700: OperatorCommand("trial"),
+              1800: OperatorCommand("quit")}
     session = Session(load_profile("demo-point"), seed=3, record=src, realtime=True)
     given: set[int] = set()
 
@@ -190,12 +193,13 @@ def test_replay_of_a_console_session_reproduces_each_trial(tmp_path: Path, capsy
 
     _serve(session, commands, lambda snap: None, lambda: True)
     originals = open_reader(src).results()
-    assert len(originals) == 2 and [r["scale"] for r in originals] == ["1", "0.5"]
+    assert [(r["scale"], r["success"]) for r in originals] == [("1", True), ("0.5", False)]
     same = _replay(src, tmp_path / "same.mcap", capsys=capsys)
     assert same["console_session"] and same["same"], same["trials"]
     assert [t["replay"]["total_time_s"] for t in same["trials"]] == [
         r["total_time_s"] for r in originals]
     ref = _joint_stream(src)
-    assert len(ref) > 1000 and _joint_stream(tmp_path / "same.mcap") == ref  # bit-exact
-    _replay(src, tmp_path / "other.mcap", "mapper.scale=2.0", capsys=capsys)
+    assert len(ref) > 1500 and _joint_stream(tmp_path / "same.mcap") == ref  # bit-exact
+    changed = _replay(src, tmp_path / "other.mcap", "mapper.scale=2.0", capsys=capsys)
+    assert not changed["same"] and "total_time_s" in changed["trials"][0]["differences"]
     assert _joint_stream(tmp_path / "other.mcap") != ref
