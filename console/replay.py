@@ -20,11 +20,15 @@ import json
 import sys
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from console.errors import ConsoleError, RecordingError
 from console.interfaces import InputSource, Option
 from console.types import Sample, SourceHealth
+
+if TYPE_CHECKING:
+    from console.engine import OperatorCommand
+    from console.recording import Recording
 
 COMPARED = ("success", "touch_violations", "boundary_violation", "total_time_s")
 """The result fields a replay with the recorded profile must reproduce exactly."""
@@ -217,7 +221,7 @@ def replay_plan(file: str | Path, *, profile: str | None = None,
             "commands": commands, "ticks": ticks}
 
 
-def recorded_commands(rec: Any) -> dict[int, list[Any]]:
+def recorded_commands(rec: Recording) -> dict[int, list[OperatorCommand]]:
     """The operator's commands of a console session, by the log time (ns) of the tick
     after which the engine applied them (``/trial/events`` ``operator``); {} for a
     headless run.
@@ -229,7 +233,7 @@ def recorded_commands(rec: Any) -> dict[int, list[Any]]:
 
     from console.engine import OperatorCommand
 
-    out: dict[int, list[Any]] = {}
+    out: dict[int, list[OperatorCommand]] = {}
     for m in rec.messages(["/trial/events"]):
         if m.payload.get("event") != "operator":
             continue
@@ -252,12 +256,12 @@ def replay_session(plan: dict[str, Any], record: str | Path | None) -> list[dict
     from console.engine import Session
 
     session = Session(plan["profile"], seed=plan["seed"], record=record)
-    commands = plan["commands"]
+    commands = dict(plan["commands"])  # each applied once, after the first tick at its time
     try:
         session.open()
         for t_ns in plan["ticks"]:
             session.tick(t_ns)
-            session.between_ticks(commands.get(t_ns, ()))
+            session.between_ticks(commands.pop(t_ns, ()))
     finally:
         session.close()
     return [{"trial": i + 1, "scale": scale, **r.to_dict()}
