@@ -224,7 +224,8 @@ def replay_plan(file: str | Path, *, profile: str | None = None,
 def recorded_commands(rec: Recording) -> dict[int, list[OperatorCommand]]:
     """The operator's commands of a console session, by the log time (ns) of the tick
     after which the engine applied them (``/trial/events`` ``operator``); {} for a
-    headless run.
+    headless run. A ``trial`` command (a toggle) carries what it did then as its value:
+    ``"start"`` or ``"stop"`` (the ``trial_start`` / ``trial_stop`` event it caused).
 
     Raises:
         RecordingError: a command's value cannot be read back.
@@ -234,24 +235,52 @@ def recorded_commands(rec: Recording) -> dict[int, list[OperatorCommand]]:
     from console.engine import OperatorCommand
 
     out: dict[int, list[OperatorCommand]] = {}
+    toggle: tuple[int, int] | None = None  # (log time, index) of the last trial command
     for m in rec.messages(["/trial/events"]):
-        if m.payload.get("event") != "operator":
+        event, t_ns = m.payload.get("event"), m.log_time_ns
+        if event in ("trial_start", "trial_stop") and toggle and toggle[0] == t_ns:
+            cmd = out[t_ns][toggle[1]]
+            out[t_ns][toggle[1]] = replace(cmd, value=event.removeprefix("trial_"))
+            toggle = None
+        if event != "operator":
             continue
         kind, text = m.payload.get("command"), m.payload.get("value", "None")
         try:
             value = ast.literal_eval(text)
         except (ValueError, SyntaxError) as exc:
             raise RecordingError(f"{rec.path}: operator command {kind!r} at "
-                                 f"{m.log_time_ns / 1e9:.3f} s has an unreadable value "
+                                 f"{t_ns / 1e9:.3f} s has an unreadable value "
                                  f"{text!r}") from exc
-        out.setdefault(m.log_time_ns, []).append(OperatorCommand(str(kind), value))
+        at = out.setdefault(t_ns, [])
+        at.append(OperatorCommand(str(kind), value))
+        toggle = (t_ns, len(at) - 1) if kind == "trial" else toggle
+    return out
+
+
+def _as_intended(cmds: list[OperatorCommand], running: bool) -> list[OperatorCommand]:
+    """The ``trial`` toggles that do now what they did in the recording: a trial still
+    running where the operator started the next (another scale, say) is stopped first; a
+    stop finds nothing to stop when the task already ended it."""
+    out = []
+    for cmd in cmds:
+        if cmd.kind != "trial" or cmd.value not in ("start", "stop"):
+            out.append(cmd)
+            continue
+        toggle = replace(cmd, value=None)
+        if cmd.value == "start":
+            out.extend([toggle, toggle] if running else [toggle])
+            running = True
+        elif running:
+            out.append(toggle)
+            running = False
     return out
 
 
 def replay_session(plan: dict[str, Any], record: str | Path | None) -> list[dict[str, Any]]:
     """Replay a console session: tick at the recorded tick times and apply the operator's
     commands after the ticks they followed, as the console's engine did (trials started,
-    stopped and ended by their task, scales set, e-stops), headless. Returns each trial's
+    stopped and ended by their task, scales set, e-stops), headless; trials start and stop
+    where the operator started and stopped them (``_as_intended``). Returns each trial's
     result dict in order."""
     from console.engine import Session
 
@@ -261,7 +290,10 @@ def replay_session(plan: dict[str, Any], record: str | Path | None) -> list[dict
         session.open()
         for t_ns in plan["ticks"]:
             session.tick(t_ns)
-            session.between_ticks(commands.pop(t_ns, ()))
+            due = commands.pop(t_ns, [])
+            if due:
+                due = _as_intended(due, session.trial_running)
+            session.between_ticks(due)
     finally:
         session.close()
     return [{"trial": i + 1, "scale": scale, **r.to_dict()}

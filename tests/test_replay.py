@@ -203,3 +203,16 @@ def test_replay_of_a_console_session_reproduces_each_trial(tmp_path: Path, capsy
     changed = _replay(src, tmp_path / "other.mcap", "mapper.scale=2.0", capsys=capsys)
     assert not changed["same"] and "total_time_s" in changed["trials"][0]["differences"]
     assert _joint_stream(tmp_path / "other.mcap") != ref
+    slow = _replay(src, tmp_path / "slow.mcap", "mapper.scale=0.2", capsys=capsys)
+    # trial 1 is not done where the operator started trial 2: it ends there, unfinished,
+    # and trial 2 still starts where it did
+    assert [t["replay"]["success"] for t in slow["trials"]] == [False, False]
+    assert [e["trial"] for e in _trial_starts(tmp_path / "slow.mcap")] == [1, 2]
+    assert [e["t"] for e in _trial_starts(tmp_path / "slow.mcap")] == [
+        e["t"] for e in _trial_starts(src)]
+
+
+def _trial_starts(path: Path) -> list[dict]:
+    return [{"trial": m.payload["trial"], "t": m.log_time_ns}
+            for m in open_reader(path).messages(["/trial/events"])
+            if m.payload.get("event") == "trial_start"]
