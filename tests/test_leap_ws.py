@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import asyncio
 import json
+import multiprocessing
 import sys
-import threading
 import time
 
 import numpy as np
@@ -21,69 +21,94 @@ LEFT_WRIST = np.array([-0.12, 0.25, 0.02])
 
 
 class FakeLeapService:
-    """A v6 tracking service on an ephemeral port; the test changes ``scene`` live."""
+    """A v6 tracking service on an ephemeral port, in its own process (as the real service
+    runs: its frames never hold this process's GIL); ``set`` changes the scene live."""
 
     def __init__(self) -> None:
-        self.scene = {"left": 0, "right": np.array([0.010, 0.220, -0.030]), "bad": False,
-                      "silent": False}
-        self.sent = 0
-        self.port = 0
+        ctx = multiprocessing.get_context("fork")
+        self._control, child = ctx.Pipe()
+        self._clients = ctx.Queue()
+        self._proc = ctx.Process(target=_serve_leap, args=(child, self._clients), daemon=True)
+        self._proc.start()
+        assert self._control.poll(10.0), "the fake Leap service did not start"
+        self.port = self._control.recv()
         self.clients: list[str] = []
-        self._ready = threading.Event()
-        self._stop = threading.Event()
-        self._shape = hand_shape(0.19, "left")
-        self._thread = threading.Thread(target=self._main, daemon=True)
-        self._thread.start()
-        assert self._ready.wait(5.0)
 
-    def _frame(self) -> str:
-        sc = self.scene
+    def set(self, **scene: object) -> None:
+        """Change the scene (``left`` gesture index or None, ``right`` palm or None, ``bad``,
+        ``silent``) from the next frame on."""
+        self._control.send(scene)
+
+    def client_messages(self) -> list[str]:
+        """What the clients sent after the version message (their ``{"background": …}``)."""
+        while not self._clients.empty():
+            self.clients.append(self._clients.get_nowait())
+        return self.clients
+
+    def close(self) -> None:
+        self._control.send(None)
+        self._proc.join(5.0)
+        if self._proc.is_alive():
+            self._proc.kill()
+
+
+def _serve_leap(control, clients) -> None:  # runs in the service's process
+    from websockets.asyncio.server import serve
+
+    scene = {"left": 0, "right": np.array([0.010, 0.220, -0.030]), "bad": False,
+             "silent": False}
+    shape = hand_shape(0.19, "left")
+    sent = 0
+    stop = False
+
+    def frame() -> str:
         hands = []
-        if sc["left"] is not None:
-            joints = forward(self._shape, NOMINAL[sc["left"]], PALM_DOWN, LEFT_WRIST)
+        if scene["left"] is not None:
+            joints = forward(shape, NOMINAL[scene["left"]], PALM_DOWN, LEFT_WRIST)
             hands.append(hand_json(1, "left", LEFT_WRIST + [0.06, 0, 0], PALM_DOWN, joints))
-        if sc["right"] is not None:
-            hands.append(hand_json(2, "right", sc["right"], PALM_DOWN, None))
-        text = frame_json(self.sent, 1000 * self.sent, hands)
-        if sc["bad"]:
+        if scene["right"] is not None:
+            hands.append(hand_json(2, "right", scene["right"], PALM_DOWN, None))
+        text = frame_json(sent, 1000 * sent, hands)
+        if scene["bad"]:
             obj = json.loads(text)
             if obj["hands"]:
                 obj["hands"][-1]["palmPosition"] = [1.0, "x", 2.0]
             text = json.dumps(obj)
         return text
 
-    async def _handler(self, ws) -> None:
+    async def handler(ws) -> None:
+        nonlocal sent
         await ws.send(VERSION_MESSAGE)
-        self.clients.append(await ws.recv())  # the client's {"background": true}
-        while not self._stop.is_set():
-            if not self.scene["silent"]:
-                await ws.send(self._frame())
-                self.sent += 1
+        clients.put(await ws.recv())  # the client's {"background": true}
+        while not stop:
+            if not scene["silent"]:
+                await ws.send(frame())
+                sent += 1
             await asyncio.sleep(0.009)  # ≈ 110 Hz
 
-    def _main(self) -> None:
-        from websockets.asyncio.server import serve
+    async def run() -> None:
+        nonlocal stop
+        async with serve(handler, "127.0.0.1", 0) as server:
+            control.send(server.sockets[0].getsockname()[1])
+            while not stop:
+                while control.poll():
+                    change = control.recv()
+                    if change is None:
+                        stop = True
+                        break
+                    scene.update(change)
+                await asyncio.sleep(0.002)
 
-        async def run() -> None:
-            async with serve(self._handler, "127.0.0.1", 0) as server:
-                self.port = server.sockets[0].getsockname()[1]
-                self._ready.set()
-                while not self._stop.is_set():
-                    await asyncio.sleep(0.02)
-
-        asyncio.run(run())
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(5.0)
+    asyncio.run(run())
 
 
 @pytest.fixture(autouse=True)
 def short_gil_switch():
-    """The peer service runs in a thread of this process, so a ``read()`` may wait for the
-    GIL up to one switch interval: 5 ms by default, the very bound the reads are held to
-    (a read measured 5.1 ms once, on a loaded host). At 0.5 ms that wait stays far below
-    it, and a read that waited on the socket (a frame every ≈ 9 ms) still would not."""
+    """The source's receiver thread shares this process's GIL, so a ``read()`` may wait
+    for it up to one switch interval: 5 ms by default, the very bound the reads are held
+    to. At 0.5 ms that wait stays far below it, and a read that waited on the socket (a
+    frame every ≈ 9 ms) still would not. (The service itself runs in its own process:
+    with it in a thread here, reads of 5.1 and 5.35 ms were measured on a busy host.)"""
     old = sys.getswitchinterval()
     sys.setswitchinterval(0.0005)
     yield
@@ -136,7 +161,7 @@ def test_protocol_round_trip_in_si_units():
 def test_live_stream_gives_si_samples_and_debounced_gestures_without_blocking(service):
     src = _source(service.port)
     try:
-        service.scene["left"] = 1  # task start, held
+        service.set(left=1)  # task start, held
         samples, worst = _pump(src, 1.0)
         assert len(samples) > 40, len(samples)
         assert worst < 0.005, worst  # read() never waits on the socket
@@ -148,7 +173,7 @@ def test_live_stream_gives_si_samples_and_debounced_gestures_without_blocking(se
         first = next(i for i, x in enumerate(samples) if x.events)
         assert first >= 4 and samples[first].gesture.debounce == 5
         assert samples[-1].gesture.name == "task start"
-        assert json.loads(service.clients[0]) == {"background": True}
+        assert json.loads(service.client_messages()[0]) == {"background": True}
         h = src.health(time.monotonic_ns())
         assert h.connected and h.rate_hz > 50 and h.error == ""
     finally:
@@ -160,15 +185,15 @@ def test_hand_loss_and_service_silence_go_stale_then_stop_and_reanchor(service):
     src = _source(service.port, stop_on_loss_s=0.3)
     mapper = IncrementalMapper()
     try:
-        service.scene["left"] = 0
+        service.set(left=0)
         samples, _ = _pump(src, 0.4)
         assert samples and all(not x.events for x in samples)
-        service.scene["right"] = None  # right hand leaves the view
+        service.set(right=None)  # right hand leaves the view
         lost, _ = _pump(src, 0.6)
         stamps = {x.t_ns for x in lost[3:]}
         assert len(stamps) == 1  # the motion stamp stops advancing: the engine sees STALE
         assert sum(ModeEvent.STOP in x.events for x in lost) == 1
-        service.scene["right"] = np.array([0.05, 0.25, 0.02])  # back, somewhere else
+        service.set(right=np.array([0.05, 0.25, 0.02]))  # back, somewhere else
         back, _ = _pump(src, 0.3)
         assert back[-1].t_ns > max(stamps)
         from console import RobotState
@@ -180,7 +205,7 @@ def test_hand_loss_and_service_silence_go_stale_then_stop_and_reanchor(service):
         cmd = mapper.map({"hand": back[-1]}, Mode.COARSE, st, 0.002)
         assert cmd.reanchor and np.all(cmd.twist == 0)  # never a jump on reacquire
         # the service goes silent: frames without hands, so it ages and stops as well
-        service.scene["silent"] = True
+        service.set(silent=True)
         quiet, worst = _pump(src, 0.6)
         assert worst < 0.005
         assert len(quiet) > 3 and all(float(x.values["right_present"]) == 0.0 for x in quiet[-3:])
@@ -192,7 +217,7 @@ def test_hand_loss_and_service_silence_go_stale_then_stop_and_reanchor(service):
 def test_malformed_frames_are_counted_not_raised(service):
     src = _source(service.port)
     try:
-        service.scene["bad"] = True
+        service.set(bad=True)
         _pump(src, 0.1)  # a good frame may still be in flight when the scene turns bad
         samples, _ = _pump(src, 0.4)
         h = src.health(time.monotonic_ns())
