@@ -25,7 +25,7 @@ class FakeLeapService:
     runs: its frames never hold this process's GIL); ``set`` changes the scene live."""
 
     def __init__(self) -> None:
-        ctx = multiprocessing.get_context("fork")
+        ctx = multiprocessing.get_context("spawn")
         self._control, child = ctx.Pipe()
         self._clients = ctx.Queue()
         self._proc = ctx.Process(target=_serve_leap, args=(child, self._clients), daemon=True)
