@@ -169,14 +169,16 @@ def test_plan_errors_are_clear(tmp_path: Path) -> None:
 
 def test_replay_of_a_console_session_reproduces_each_trial(tmp_path: Path, capsys) -> None:
     """A console session as the console's engine runs it (real-time ticks with their
-    jitter, driving before the first trial, a trial its task ends, a scale set, a trial
-    with an e-stop and a recovery that the operator stops) is replayed at its recorded
+    jitter, keyboard driving before the first trial, a trial its task ends, a scale set, a
+    trial with an e-stop and a recovery that the operator stops) is replayed at its recorded
     ticks with its operator's commands: every trial's result is reproduced; another scale
     changes them."""
     from console.engine import OperatorCommand, Session, _serve
 
     src = tmp_path / "console.mcap"
-    script = {150: OperatorCommand("trial"),  # done by itself ≈ 820 ticks later
+    script = {20: OperatorCommand("keyboard", True), 30: OperatorCommand("key", "up"),
+              60: OperatorCommand("key", "left"), 120: OperatorCommand("keyboard", False),
+              150: OperatorCommand("trial"),  # done by itself ≈ 820 ticks later
               1100: OperatorCommand("set_scale", ("scale", 0.5)),
               1200: OperatorCommand("trial"), 1400: OperatorCommand("estop"),
               1450: OperatorCommand("recover"), 1700: OperatorCommand("trial"),
