@@ -1509,13 +1509,7 @@ class Recording:
         """Decoded messages of the readable chunks, in file order (optionally by topic)."""
         want = None if topics is None else set(topics)
         ids = {cid: t for cid, (t, _) in self.channels.items() if want is None or t in want}
-        for start, end, kept in self._chunks:
-            raw = kept
-            if raw is None:  # decompressed again on demand (large files)
-                try:
-                    _, raw = _parse_chunk(self._data[start:end])
-                except Exception:  # noqa: BLE001 - checked at open; the bytes are ours
-                    continue
+        for raw in self._chunk_bodies():
             for cid, log_time, data in _chunk_messages(raw):
                 topic = ids.get(cid)
                 if topic is None:
@@ -1531,16 +1525,19 @@ class Recording:
         """Log times (ns) of one topic's messages in the readable chunks, in file order,
         without decoding them (e.g. ``/command/raw``: one per engine tick)."""
         ids = {cid for cid, (t, _) in self.channels.items() if t == topic}
-        out: list[int] = []
+        return [t for raw in self._chunk_bodies() for cid, t, _ in _chunk_messages(raw)
+                if cid in ids]
+
+    def _chunk_bodies(self) -> Iterator[bytes]:
+        """The uncompressed records of each readable chunk, in file order."""
         for start, end, kept in self._chunks:
             raw = kept
-            if raw is None:
+            if raw is None:  # decompressed again on demand (large files)
                 try:
                     _, raw = _parse_chunk(self._data[start:end])
                 except Exception:  # noqa: BLE001 - checked at open; the bytes are ours
                     continue
-            out.extend(t for cid, t, _ in _chunk_messages(raw) if cid in ids)
-        return out
+            yield raw
 
     def samples(self, role: str | None = None) -> list[tuple[int, Sample]]:
         """Recorded input samples as (engine tick time ns, ``Sample``), in file order.
