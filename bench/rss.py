@@ -48,8 +48,7 @@ def main(profile_name: str = "demo-mujoco", minutes: int = 60) -> dict:
     t0 = time.perf_counter()
     for minute in range(1, minutes + 1):
         for _ in range(per_minute):
-            if session.task_done and session.trial_running:
-                session.stop_trial()
+            session.between_ticks(())  # a trial whose task is done ends, as at the console
             if not session.trial_running:
                 session.start_trial()
             session.tick(session.ticks * session.period_ns)

@@ -290,10 +290,7 @@ def replay_session(plan: dict[str, Any], record: str | Path | None) -> list[dict
         session.open()
         for t_ns in plan["ticks"]:
             session.tick(t_ns)
-            due = commands.pop(t_ns, [])
-            if due:
-                due = _as_intended(due, session.trial_running)
-            session.between_ticks(due)
+            session.between_ticks(_as_intended(commands.pop(t_ns, []), session.trial_running))
     finally:
         session.close()
     return [{"trial": i + 1, "scale": scale, **r.to_dict()}
