@@ -10,8 +10,8 @@ best marked ``*`` per ratio) plus per-ratio aggregates.
 Trials go through an executor seam (``Executor.run(specs) -> iterator of (spec,
 outcome)``): ``SerialExecutor`` in this process, ``ProcessExecutor`` with ``--jobs J``
 local processes. A trial is a pure function of its ``TrialSpec`` (profile, overrides,
-task, seed, output path) returning a JSON-ready dict, so a cluster executor (Ray, see
-DESIGN.md "Studies on a cluster") only has to ship specs and collect dicts.
+task, seed, output path) returning a JSON-ready dict, so a cluster executor (Ray: see
+README.md, "Studies on a cluster") only has to ship specs and collect dicts.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import multiprocessing as mp
 import re
 import sys
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -329,11 +329,6 @@ class _Progress:
     def done(self) -> None:
         if self.tty:
             print(file=sys.stderr)
-
-
-def run_specs(specs: Iterable[TrialSpec]) -> list[dict[str, Any]]:
-    """Run specs serially (a helper for scripts and tests)."""
-    return [run_trial(s) for s in specs]
 
 
 def main(argv: list[str] | None = None) -> int:
