@@ -72,7 +72,7 @@ from collections import deque
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from io import BytesIO
-from itertools import islice
+from itertools import chain, islice
 from pathlib import Path
 from typing import Any
 
@@ -284,24 +284,40 @@ def _pack(v: Any) -> Any:
     return ("p", pickle.dumps(v))
 
 
-_TICK_FIELDS = 5
+_TICK_FIELDS = 6
 """A log_tick's scalars in a batch: t_ns, raw gripper, reanchor, governed gripper, gripper
-opening."""
+opening, and the vibration (a tuple of floats, or None)."""
 _SHAPES, _CONTACTS, _CODE, _EXTRAS, _INPUT = (
     "#shapes", "#contacts", "#code", "#extras", "#sample")
 """Tags of batch records: the tick arrays' shapes, the contact names and the status code
-from this tick on (sent when they change), a tick's vibration and /tf objects, an input
-sample (with its gesture and truth)."""
+from this tick on (sent when they change), a tick's /tf objects, an input sample (with its
+gesture and truth)."""
 _GESTURE_FIELDS = ("label", "name", "log_likelihood", "p0", "debounce", "debounce_frames")
 """A ``GestureReading``'s fields, in the order ``_pack_sample`` keeps them."""
 _SCALARS = frozenset({int, float, bool, str, type(None)})
+_TICK_TYPES = _SCALARS | {tuple}
+
+
+def _marshal_safe(ticks: list) -> bool:
+    """Every tick scalar a builtin marshal writes as itself, and every vibration a tuple of
+    them (NumPy scalars have the buffer protocol: marshal would write them as bytes)."""
+    types = tuple(map(type, ticks))
+    first = types[:_TICK_FIELDS]  # usually every tick's types are the first one's
+    if types == first * (len(types) // _TICK_FIELDS):
+        types = first
+    if tuple not in types:
+        return _SCALARS.issuperset(types)
+    return (_TICK_TYPES.issuperset(types) and _SCALARS.issuperset(
+        map(type, chain.from_iterable(filter(None, ticks[_TICK_FIELDS - 1::_TICK_FIELDS])))))
 
 
 def _packed_ticks(ticks: list) -> list:
     """Tick scalars as ``log`` would pack them (NumPy scalars and the like)."""
     out = list(ticks)
     for i, x in enumerate(out):
-        if type(x) not in _SCALARS:
+        if i % _TICK_FIELDS == _TICK_FIELDS - 1:
+            out[i] = None if x is None else _pack(x)  # a list: not read as a tag
+        elif type(x) not in _SCALARS:
             out[i] = _pack(x) if i % _TICK_FIELDS else int(x)
     return out
 
@@ -608,19 +624,21 @@ class Recorder:
         - ``/feedback/vibration`` (when ``vibration`` is given): ``{"vibration_hz"}``.
 
         The seven arrays travel as one string of their bytes (C order) when they are
-        float64; anything else takes the ``log`` calls above. Their shapes go to the
-        writer when the arrays' total size changes (from the first tick on): a change
-        that keeps the total (a (4, 4) pose handed over as (16,)) is recorded with the
-        shapes last sent, the values exactly. The scalars are checked and packed like
-        ``log``'s once per batch; the contact names and the status code are recorded
-        when they change. Overflow drops (and counts) the record whole.
+        float64 and ``vibration`` is a tuple (or None); anything else takes the ``log``
+        calls above. Their shapes go to the writer when the arrays' total size changes
+        (from the first tick on): a change that keeps the total (a (4, 4) pose handed over
+        as (16,)) is recorded with the shapes last sent, the values exactly. The scalars
+        and the vibration's values are checked and packed like ``log``'s once per batch;
+        the contact names and the status code are recorded when they change. Overflow
+        drops (and counts) the record whole.
 
         Args:
             t_ns: the tick's log time (engine clock, ns).
             raw, governed: the mapper's command and the governor's output.
             code: the governor's status code (a ``Status``, or its name).
             state: the backend's state after the step.
-            vibration: the feedback sinks' (3,) frequencies (Hz), or None without sinks.
+            vibration: the feedback sinks' (3,) frequencies (Hz) as a tuple, or None
+                without sinks.
             tf: also record ``/tf`` this tick.
         """
         twist, out, q, qd, eef, force, torque = arrays = (
@@ -630,7 +648,7 @@ class Recorder:
                   torque.dtype) == _F8S
         except AttributeError:  # not arrays
             f8 = False
-        if not f8:
+        if not f8 or (vibration is not None and type(vibration) is not tuple):
             self._log_tick_by_message(t_ns, raw, governed, code, state, vibration, tf)
             return
         # room for the most a tick logs (7): n itself is needed only on the slow path
@@ -651,13 +669,13 @@ class Recorder:
             self._code = code
             self._batch.append((len(self._ticks), _CODE, _code_name(code)))
         # the scalars as they are: _hand_over checks their types, once for the batch
-        self._ticks.extend((t_ns, raw.gripper, raw.reanchor, governed.gripper, state.gripper))
-        if vibration is not None or tf:
+        self._ticks.extend((t_ns, raw.gripper, raw.reanchor, governed.gripper, state.gripper,
+                            vibration))
+        if tf:
             self._batch.append((len(self._ticks) - _TICK_FIELDS, _EXTRAS,
-                                None if vibration is None else _pack(vibration),
-                                _pack(state.objects) if tf else None))
-            self._room -= _tick_messages(vibration, tf) - 5
-        self._room -= 5
+                                _pack(state.objects)))
+            self._room -= 1
+        self._room -= 5 if vibration is None else 6
         if t_ns >= self._check_t:  # (also: t_ns is a number)
             self._check_time(t_ns)
 
@@ -779,10 +797,7 @@ class Recorder:
         self._sync()
         if self._nbuf:
             ticks = self._ticks
-            types = tuple(map(type, ticks))
-            first = types[:_TICK_FIELDS]  # usually every tick's types are the first one's
-            if not (_SCALARS.issuperset(first) if types == first * (len(types) // _TICK_FIELDS)
-                    else _SCALARS.issuperset(types)):
+            if not _marshal_safe(ticks):
                 ticks = _packed_ticks(ticks)
             # marshal version 4: an object met again (a name, a shape) is a reference
             blob = _dumps((self._batch, ticks))
@@ -1246,18 +1261,21 @@ class TickStream:
     def messages(self, records: list, ticks: list,
                  floats: bytes | memoryview) -> Iterator[tuple[str, int, bytes]]:
         """(topic, log time, JSON bytes) of one batch's messages. A record sits before
-        the tick at its place (``len(ticks)`` when logged); a tick's extras follow it."""
+        the tick at its place (``len(ticks)`` when logged); a tick's /tf objects follow it."""
         ri, nr = 0, len(records)
         at = 0
         for j in range(0, len(ticks), _TICK_FIELDS):
             while ri < nr and records[ri][0] <= j and records[ri][1] != _EXTRAS:
                 yield from self._record(records[ri])
                 ri += 1
-            vibration = objects = None
+            objects = None
             if ri < nr and records[ri][0] == j and records[ri][1] == _EXTRAS:
-                _, _, vibration, objects = records[ri]
+                objects = records[ri][2]
                 ri += 1
-            t_ns, raw_gripper, reanchor, governed_gripper, gripper = ticks[j:j + _TICK_FIELDS]
+            t_ns, raw_gripper, reanchor, governed_gripper, gripper, vibration = (
+                ticks[j:j + _TICK_FIELDS])
+            if type(vibration) is tuple:
+                vibration = list(vibration)  # (a tuple in a payload is a tag)
             data = bytes(floats[at:at + self.nbytes])
             at += self.nbytes
             t_ns = t_ns if type(t_ns) is int else int(t_ns)

@@ -197,7 +197,8 @@ def test_round_trip_with_the_mcap_readers(tmp_path: Path) -> None:
 def _tick(rng: np.random.Generator, k: int) -> tuple:
     """(raw, governed, code, state, vibration, tf) of tick ``k``: the usual record, and
     every few ticks an odd one (non-finite floats, float32 joints, a Fortran-order pose,
-    NumPy scalars, contacts, six joints instead of seven, the status code as a Status)."""
+    NumPy scalars, contacts, six joints instead of seven, the status code as a Status, the
+    vibration as an array)."""
     joints = 6 if k % 17 in (12, 13) else 7
     q = rng.normal(size=joints)
     qd = (rng.normal(size=joints).astype(np.float32) if k % 11 == 6
@@ -218,6 +219,7 @@ def _tick(rng: np.random.Generator, k: int) -> tuple:
     raw = Command(rng.normal(size=6), None if k % 2 else 0.25 * (k % 5), reanchor=k % 7 == 0)
     governed = Command(raw.twist * 0.5, raw.gripper if k % 8 else np.float32(0.5))
     vibration = (float(k), 0.0, 250.0) if k % 2 else (np.float64(1.5), 2.0, 3.0)
+    vibration = np.array([1.0, 2.0, 3.0]) if k % 23 == 1 else vibration  # not a tuple
     code = Status.FORCE_GATED if k % 13 == 4 else ("OK", "FORCE_GATED")[k % 2]
     return raw, governed, code, state, vibration if k % 5 else None, k % 3 == 0
 
@@ -296,6 +298,32 @@ def test_log_tick_writes_the_messages_of_single_logs_byte_for_byte(tmp_path: Pat
     assert [len(joints[k]["position"]) for k in (11, 12, 13, 14)] == [7, 6, 6, 7]
     governed = [json.loads(d) for topic, _, d in got if topic == "/command/governed"]
     assert governed[4]["code"] == "FORCE_GATED" and governed[3]["code"] == "FORCE_GATED"
+
+
+def test_log_tick_packs_numpy_scalars_in_the_vibration_as_log_does(tmp_path: Path) -> None:
+    """Plain scalars everywhere but in the vibration tuple (NumPy scalars there, which
+    marshal would write as bytes): the same JSON bytes as the ``log`` calls."""
+    rng = np.random.default_rng(5)
+    one, ref = Recorder(tmp_path / "one.mcap", metadata={}), Recorder(tmp_path / "ref.mcap",
+                                                                      metadata={})
+    for k in range(40):
+        state = RobotState(t_ns=k, q=rng.normal(size=6), qd=rng.normal(size=6),
+                           eef=_pose(rng), eef_twist=np.zeros(6), jacobian=None,
+                           force=rng.normal(size=3), torque=rng.normal(size=3), gripper=0.02)
+        raw = Command(rng.normal(size=6), 0.5)
+        governed = Command(raw.twist * 0.5, 0.5)
+        vibration = ((float(k), 2.0, 3.0) if k % 4 else
+                     (np.float64(k + 0.5), np.float32(2.5), np.int64(3)))
+        t = 1_000_000_000 + k * 2_000_000
+        one.log_tick(t, raw, governed, "OK", state, vibration)
+        _log_tick_as_the_engine_did(ref, t, raw, governed, "OK", state, vibration, False)
+    one.close()
+    ref.close()
+    got, _ = _mcap_messages(tmp_path / "one.mcap")
+    want, counts = _mcap_messages(tmp_path / "ref.mcap")
+    assert counts["/feedback/vibration"] == 40 and got == want
+    vib = [json.loads(d) for topic, _, d in got if topic == "/feedback/vibration"]
+    assert vib[0]["vibration_hz"] == [0.5, 2.5, 3] and vib[1]["vibration_hz"] == [1.0, 2.0, 3.0]
 
 
 def test_log_sample_writes_the_sample_its_gesture_and_truth_byte_for_byte(
