@@ -1,7 +1,7 @@
 """Recording benchmark (DESIGN.md §15): tick cost with and without recording, same run.
 
-One engine session (default ``demo-mujoco``: oracle operator, MuJoCo arm, pick-place)
-ticks in simulated time; blocks of ``BLOCK`` ticks alternate between recording on and
+One engine session (default ``demo-leap``: the gesture scheme, the embedded default) ticks
+in simulated time; blocks of ``BLOCK`` ticks alternate between recording on and
 off (the engine records whenever ``session.recorder`` is set), so both conditions share
 the process, the warm caches and the machine's load. Per block we measure
 
@@ -28,7 +28,8 @@ again, ``timed`` (as ``engine``, with the recorder's calls timed; only for the C
 them, so the clock's own cost stays out of the overhead).
 
 Run: ``.venv/bin/python bench/recording.py [PROFILE] [TICKS]``; without a profile it measures
-each of ``PROFILES`` in turn and ends with a summary line per profile.
+each of ``PROFILES`` in turn and ends with a summary line per profile: the target is judged
+on ``JUDGED``, ``FLOOR`` is reported beside them.
 """
 
 from __future__ import annotations
@@ -72,7 +73,7 @@ def _paired_delta(blocks: list[tuple[str, float]], cond: str) -> float:
         for i, (c, x) in enumerate(blocks[:-1]) if c == cond and i > 0])
 
 
-def main(profile_name: str = "demo-mujoco", ticks: int = 30_000) -> dict:
+def main(profile_name: str = "demo-leap", ticks: int = 30_000) -> dict:
     from console.engine import Session
     from console.profiles import load_profile
     from console.recording import open_reader
@@ -193,10 +194,15 @@ def main(profile_name: str = "demo-mujoco", ticks: int = 30_000) -> dict:
     }
 
 
-PROFILES = ("demo-mujoco", "demo-leap", "demo-imu")
-"""Measured when no profile is given: the MuJoCo arm with its oracle operator (the
-cheapest tick, so the largest share), the gesture scheme (the console's default) and
-the IMU-CWR scheme."""
+TARGET = 0.10
+"""Recording overhead ≤ 10 % of tick time (DESIGN.md §15)."""
+JUDGED = ("demo-leap", "demo-imu")
+"""The operator schemes' demo profiles (the gesture scheme, the embedded default; the
+IMU-CWR scheme): ``TARGET`` is judged on their ticks (CHANGELOG, Decided)."""
+FLOOR = "demo-mujoco"
+"""The oracle operator through the passthrough mapper: the cheapest tick (no input
+decoding, no scheme), so the recording's fixed cost is its largest share there."""
+PROFILES = (*JUDGED, FLOOR)
 
 
 def report(res: dict) -> None:
@@ -238,9 +244,12 @@ if __name__ == "__main__":
     for res in results:
         report(res)
     if len(results) > 1:
-        print("summary (target: overhead <= 10 %):")
+        print(f"summary (target: overhead <= {TARGET:.0%} on {' and '.join(JUDGED)}):")
         for res in results:
-            print(f"  {res['profile']:<12} overhead wall "
-                  f"{res['overhead_wall_engine'] * 100:+5.1f} %  on a "
-                  f"{res['tick_wall_us_off']:5.1f} us tick; "
-                  f"{res['mb_per_minute']:.2f} MB per minute")
+            over = res["overhead_wall_engine"]
+            verdict = (("met" if over <= TARGET else "NOT MET") if res["profile"] in JUDGED
+                       else "floor case, not judged")
+            print(f"  {res['profile']:<12} overhead wall {over * 100:+5.1f} %  on a "
+                  f"{res['tick_wall_us_off']:5.1f} us tick "
+                  f"({res['cost_us_engine']:+.1f} us); {res['mb_per_minute']:.2f} MB per "
+                  f"minute: {verdict}")
