@@ -17,6 +17,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import gc
+import hashlib
 import math
 import multiprocessing as mp
 import os
@@ -29,7 +30,7 @@ import subprocess
 import threading
 import time
 import traceback
-from collections.abc import Callable, Collection, Iterable
+from collections.abc import Callable, Collection, Iterable, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -172,12 +173,15 @@ class Session:
         stage_timing: accumulate per-stage costs (``stage_ns``) for benchmarks.
         own_process: the engine has its process to itself (the process transport): plugin
             hangs are judged by ``safety.plugin_timeout_s`` alone.
+        recorded: in a replay, the recording's attachments (name -> bytes), handed to the
+            plugins as ``context.recorded``.
     """
 
     def __init__(self, profile: Profile, *, seed: int | None = None,
                  record: str | Path | None = None, realtime: bool = False,
                  stage_timing: bool = False, plugins_dir: str | Path | None = None,
-                 own_process: bool = False) -> None:
+                 own_process: bool = False,
+                 recorded: Mapping[str, bytes] | None = None) -> None:
         from console.plugins import registry
 
         self.profile = profile
@@ -191,7 +195,7 @@ class Session:
         effective = profile.effective()
         base = PluginContext(seed=self.seed, period_s=self.period_s, user_dir=user_dir(),
                              profile_name=profile.name, profile=effective,
-                             profile_path=profile.path)
+                             profile_path=profile.path, recorded=recorded)
         make = lambda kind, spec, role: self.registry.get(kind, spec.plugin)(  # noqa: E731
             spec.options, replace(base, role=role))
         self.sources: dict[str, InputSource] = {
@@ -701,9 +705,11 @@ class Session:
                 "versions": versions, "period_s": str(self.period_s),
                 "effective_profile": self.profile.effective()}  # replays --set/--task runs
         attachments = {}
-        for plugin in [*self.sources.values(), self.mapper]:
-            for name, (media, data) in getattr(plugin, "attachments", dict)().items():
-                attachments[name] = (media, data)
+        for plugin in [*self.sources.values(), self.mapper, self.backend, self.task,
+                       *self.sinks.values()]:
+            attachments.update(plugin.attachments())
+        meta["attachment_sha256"] = {name: hashlib.sha256(data).hexdigest()
+                                     for name, (_, data) in sorted(attachments.items())}
         self.recorder = Recorder(self.record_path, metadata=meta, attachments=attachments)
 
     def _log_event(self, kind: str, data: dict) -> None:
@@ -898,14 +904,16 @@ def move_tasks(cores: set[int], *, spare: Collection[int] = ()) -> None:
 def run_headless(profile: Profile, *, seed: int | None = None, task: str | None = None,
                  operator: str | None = None, duration_s: float | None = None,
                  realtime: bool = False, record: str | Path | None = None,
-                 plugins_dir: str | Path | None = None) -> dict[str, Any]:
-    """Run one trial without a UI and return the report (the ``teleop run --json`` object)."""
+                 plugins_dir: str | Path | None = None,
+                 recorded: Mapping[str, bytes] | None = None) -> dict[str, Any]:
+    """Run one trial without a UI and return the report (the ``teleop run --json`` object);
+    ``recorded``: the attachments of the recording a replay replays."""
     if task:
         profile = profile.with_task(task)
     if operator:
         profile = profile.with_operator(operator)
     session = Session(profile, seed=seed, record=record, realtime=realtime,
-                      plugins_dir=plugins_dir)
+                      plugins_dir=plugins_dir, recorded=recorded)
     try:
         session.open()
         if realtime:

@@ -82,6 +82,8 @@ class PluginContext:
         profile_name: the profile's name.
         profile: the effective profile (plain dict, defaults filled in), read-only.
         profile_path: the file the profile came from (None when built in code).
+        recorded: in a replay, the attachments of the recording replayed (name -> bytes;
+            see ``Plugin.attachments``); None in a live session.
     """
 
     role: str = ""
@@ -91,6 +93,7 @@ class PluginContext:
     profile_name: str = ""
     profile: Mapping[str, Any] = field(default_factory=dict)
     profile_path: Path | None = None
+    recorded: Mapping[str, bytes] | None = None
 
     def rng(self, salt: str = "") -> np.random.Generator:
         """A generator seeded from the session seed, the role and ``salt``."""
@@ -111,6 +114,13 @@ class Plugin:
         merged.update(options or {})
         self.opts: dict[str, Any] = merged
         self.context = context or PluginContext(role=self.name)
+
+    def attachments(self) -> dict[str, tuple[str, bytes]]:
+        """What the session's recording must carry to replay this plugin (a gesture model,
+        a calibration read from the operator's files): name -> (media type, bytes). Asked
+        once, when the recording opens. A replay hands the bytes back in
+        ``context.recorded``, so it does not depend on the files where it runs."""
+        return {}
 
 
 class InputSource(Plugin, abc.ABC):

@@ -414,9 +414,10 @@ class Recorder:
     Args:
         path: the ``.mcap`` file to create (its folder is created).
         metadata: the ``teleop.session`` record: ``profile`` (TOML text; its sha256 is
-            added), ``profile_name``, ``seed``, ``plugins`` (name -> version), ``task``,
-            ``operator``, ``calibration_id``, ``gesture_model_id``, ... (non-strings are
-            stored as JSON).
+            added), ``profile_name``, ``seed``, ``versions`` (name -> version), ``task``,
+            ``operator``, ``attachment_sha256`` (name -> the sha256 of each attachment:
+            the gesture model's and the calibration's ids), ... (non-strings are stored as
+            JSON).
         attachments: name -> (media type, bytes), e.g. the gesture model and calibration.
         chunk_seconds: a chunk is closed at least this often (s); bounds kill -9 loss.
         max_queue: messages in flight before ``log`` starts dropping (counted).

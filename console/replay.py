@@ -218,7 +218,8 @@ def replay_plan(file: str | Path, *, profile: str | None = None,
                              "(/command/raw); nothing to replay them against")
     return {"profile": prof, "seed": seed, "duration_s": duration, "original": original,
             "originals": results, "recording": rec, "roles": mapping,
-            "commands": commands, "ticks": ticks}
+            "commands": commands, "ticks": ticks,
+            "recorded": {name: data for name, (_, data) in rec.attachments.items()}}
 
 
 def recorded_commands(rec: Recording) -> dict[int, list[OperatorCommand]]:
@@ -284,7 +285,8 @@ def replay_session(plan: dict[str, Any], record: str | Path | None) -> list[dict
     result dict in order."""
     from console.engine import Session
 
-    session = Session(plan["profile"], seed=plan["seed"], record=record)
+    session = Session(plan["profile"], seed=plan["seed"], record=record,
+                      recorded=plan["recorded"])
     commands = dict(plan["commands"])  # each applied once, after the first tick at its time
     try:
         session.open()
@@ -360,7 +362,8 @@ def run(args: argparse.Namespace) -> int:
         originals = plan["originals"]
     else:
         replays = [run_headless(plan["profile"], seed=plan["seed"],
-                                duration_s=plan["duration_s"], record=out)]
+                                duration_s=plan["duration_s"], record=out,
+                                recorded=plan["recorded"])]
         originals = [plan["original"]]
     trials = []
     for i in range(max(len(originals), len(replays))):

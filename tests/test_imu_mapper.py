@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from teleop_imu import body, frames, skeleton, store
 from teleop_imu.calibration import Calibration
 from teleop_imu.lsl import ImuLslSource
-from teleop_imu.mapper import CwrMapper
+from teleop_imu.mapper import CALIBRATION_ATTACHMENT, CwrMapper
 from teleop_imu.sim import ImuSimSource
 
 from console import Mode, PluginContext, RobotState, Sample
@@ -153,6 +155,33 @@ def test_missing_stored_calibration_is_explained(teleop_user_dir):
     m.reset(_state())
     assert m.calibration is None and "run `teleop calibrate`" in m.status
     np.testing.assert_array_equal(m.map(_imu(), Mode.COARSE, _state(), 0.002).twist, 0.0)
+
+
+def test_a_replay_calibrates_from_the_recording_only(teleop_user_dir):
+    """The stored calibration goes into the recording; a replay takes that one, says why
+    it holds when the recording has none, even with a file here, and names a bad one."""
+    live = _stored_mapper(teleop_user_dir, body.NOMINAL_MOUNT)
+    attached = live.attachments()
+    media, data = attached[CALIBRATION_ATTACHMENT]
+    assert media == "application/json"
+    np.testing.assert_array_equal(
+        Calibration.from_dict(json.loads(data)).mount, live.calibration.mount)
+
+    def replaying(recorded: dict) -> CwrMapper:
+        m = CwrMapper({"calibration": "stored"}, PluginContext(
+            role="mapper", user_dir=teleop_user_dir, profile_name="p", recorded=recorded))
+        m.reset(_state())
+        return m
+
+    m = replaying({CALIBRATION_ATTACHMENT: data})
+    assert m.status.startswith("calibrated from the recording's imu-calibration.json")
+    np.testing.assert_array_equal(m.map(_imu(), Mode.COARSE, _state(), 0.002).twist,
+                                  live.map(_imu(), Mode.COARSE, _state(), 0.002).twist)
+    m = replaying({})  # p.imu-calibration.json is here, but the session did not use it
+    assert m.calibration is None and m.status == "the recording carries no imu-calibration.json"
+    m = replaying({CALIBRATION_ATTACHMENT: b"{not json"})
+    assert m.calibration is None and "the recording's imu-calibration.json: unreadable" in m.status
+    assert CwrMapper({"calibration": "stream"}).attachments() == {}
 
 
 def test_contract_suites(teleop_user_dir):

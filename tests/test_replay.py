@@ -5,6 +5,8 @@ another scale changes it."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import hashlib
 import json
 from pathlib import Path
 
@@ -12,7 +14,7 @@ import numpy as np
 import pytest
 
 from console import ModeEvent, Sample
-from console.engine import run_headless
+from console.engine import Session, run_headless
 from console.interfaces import PluginContext
 from console.profiles import load_profile
 from console.recording import Recorder, open_reader
@@ -135,6 +137,39 @@ def test_replay_reproduces_whole_scheme_trials(tmp_path: Path, capsys, name: str
     other = "mapper.eps_l=6.0" if name == "demo-imu" else "mapper.s_coarse=3.0"
     changed = _replay(src, tmp_path / "other.mcap", other, capsys=capsys)
     assert not changed["same"]
+
+
+def test_replay_runs_on_the_stored_calibration_the_recording_carries(
+        tmp_path: Path, capsys, teleop_user_dir: Path) -> None:
+    """An IMU session on a stored calibration: the recording attaches it (its sha256 in the
+    session record), and a replay runs on that one, not on the operator's file as it is by
+    then (changed here, so a replay on the file would move the arm otherwise)."""
+    from teleop_imu import store
+    from teleop_imu.mapper import CALIBRATION_ATTACHMENT
+
+    session = Session(load_profile("demo-imu"), seed=4)
+    session.open()
+    k = 0
+    while session.mapper.calibration is None:  # the simulated operator's stand-stoop
+        session.tick(k * session.period_ns)
+        k += 1
+    cal = session.mapper.calibration
+    session.close()
+    stored = store.save(store.calibration_path(teleop_user_dir, "demo-imu"), cal)
+    src = tmp_path / "stored.mcap"
+    run_headless(load_profile("demo-imu", overrides=["input.arm.calibrate=false",
+                                                     "mapper.calibration=stored"]),
+                 seed=4, record=src, duration_s=5.0)
+    rec = open_reader(src)
+    media, data = rec.attachments[CALIBRATION_ATTACHMENT]
+    assert media == "application/json" and json.loads(data) == json.loads(stored.read_text())
+    assert json.loads(rec.session["attachment_sha256"]) == {
+        CALIBRATION_ATTACHMENT: hashlib.sha256(data).hexdigest()}
+    ref = _joint_stream(src)
+    assert ref[-1][1] != ref[0][1]  # the arm moved on that calibration
+    store.save(stored, dataclasses.replace(cal, gyro_bias=cal.gyro_bias + 0.02))
+    _replay(src, tmp_path / "same.mcap", capsys=capsys)
+    assert _joint_stream(tmp_path / "same.mcap") == ref  # bit-exact
 
 
 def test_replay_of_a_run_with_overrides_uses_the_profile_as_it_ran(tmp_path: Path,

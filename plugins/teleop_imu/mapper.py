@@ -33,11 +33,13 @@ the calibration's floating frame keeps following the pelvis.
 Calibration (option ``calibration``): ``"auto"`` uses a stand–stoop prelude in the
 stream when the source sends one, else the stored calibration of the profile
 (``teleop calibrate``); ``"stream"`` / ``"stored"`` force one of them. Until calibrated
-the mapper holds and ``status`` says why.
+the mapper holds and ``status`` says why. A stored calibration is attached to the
+session's recording (``imu-calibration.json``), and a replay uses that one.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 
 import numpy as np
@@ -58,6 +60,8 @@ MOVING = frozenset({Mode.COARSE, Mode.FINE, Mode.SINGLE_AXIS, Mode.ROTATION})
 SCALE_NAMES = ("eps_a", "eps_l", "fine_eps_a", "fine_eps_l")
 TWIST_FRAMES = ("hand_point", "spatial")
 """Values of the ``twist_frame`` option, the default first."""
+CALIBRATION_ATTACHMENT = "imu-calibration.json"
+"""The recording's attachment holding the stored calibration a session ran with."""
 
 
 def check_imu_values(values: Mapping[str, np.ndarray]) -> str:
@@ -139,27 +143,58 @@ class CwrMapper(Mapper):
     def reset(self, state: RobotState) -> None:
         self._reanchor = True
         self._last_sample = None
+        self._load_stored_once()
+
+    def attachments(self) -> dict[str, tuple[str, bytes]]:
+        """The stored calibration the session runs with (read now: the recording opens
+        before the first ``reset``); none for a calibration from the stream's prelude,
+        which the recorded samples carry."""
+        self._load_stored_once()
+        if self.calibration is None or self.calibration_source == "stream":
+            return {}
+        return {CALIBRATION_ATTACHMENT: ("application/json",
+                                         json.dumps(self.calibration.to_dict()).encode())}
+
+    def _load_stored_once(self) -> None:
         if not self._stored_tried and self.opts["calibration"] in ("auto", "stored"):
             self._stored_tried = True
             self._load_stored()
 
     def _load_stored(self) -> None:
+        """The operator's stored calibration; in a replay, the one the recording carries
+        (and none when it carries none, whatever the files here hold)."""
         from teleop_imu import store
 
-        path = store.calibration_path(self.context.user_dir, self.context.profile_name)
-        if not path.exists():
-            if self.opts["calibration"] == "stored":
-                self.status = f"no stored calibration at {path}; run `teleop calibrate`"
-            return
-        try:
-            cal = store.load(path)
-        except ConsoleError as exc:
-            self.status = str(exc)
-            return
+        recorded = self.context.recorded
+        if recorded is not None:
+            where = f"the recording's {CALIBRATION_ATTACHMENT}"
+            data = recorded.get(CALIBRATION_ATTACHMENT)
+            if data is None:
+                if self.opts["calibration"] == "stored":
+                    self.status = f"the recording carries no {CALIBRATION_ATTACHMENT}"
+                return
+            try:
+                cal = calibration.Calibration.from_dict(json.loads(data), where=where)
+            except (ValueError, ConsoleError) as exc:
+                self.status = f"{where}: unreadable calibration ({exc})"
+                return
+            source, label = where, where
+        else:
+            path = store.calibration_path(self.context.user_dir, self.context.profile_name)
+            if not path.exists():
+                if self.opts["calibration"] == "stored":
+                    self.status = f"no stored calibration at {path}; run `teleop calibrate`"
+                return
+            try:
+                cal = store.load(path)
+            except ConsoleError as exc:
+                self.status = str(exc)
+                return
+            source, label = str(path), path.name
         if self.calibration is None:
             self.calibration = cal
-            self.calibration_source = str(path)
-            self.status = f"calibrated from {path.name} ({store.describe_age(store.age_s(cal))})"
+            self.calibration_source = source
+            self.status = f"calibrated from {label} ({store.describe_age(store.age_s(cal))})"
 
     def _collect(self, phase: int, quat: np.ndarray, gyro: np.ndarray) -> None:
         if phase == 1:
