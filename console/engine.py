@@ -707,7 +707,7 @@ class Session:
         attachments = {}
         for plugin in [*self.sources.values(), self.mapper, self.backend, self.task,
                        *self.sinks.values()]:
-            attachments.update(plugin.attachments())
+            attachments.update(_attachments_of(plugin))
         meta["attachment_sha256"] = {name: hashlib.sha256(data).hexdigest()
                                      for name, (_, data) in sorted(attachments.items())}
         self.recorder = Recorder(self.record_path, metadata=meta, attachments=attachments)
@@ -899,6 +899,26 @@ def move_tasks(cores: set[int], *, spare: Collection[int] = ()) -> None:
             with contextlib.suppress(OSError):
                 kids = Path(f"/proc/{pid}/task/{tid}/children").read_text().split()
                 todo.extend(k for k in map(int, kids) if k not in spare)
+
+
+def _attachments_of(plugin: Any) -> dict[str, tuple[str, bytes]]:
+    """``plugin.attachments()``, checked.
+
+    Raises:
+        EngineError: it raised, or returned something other than name -> (media type,
+            bytes); the message names the plugin.
+    """
+    who = f"plugin {type(plugin).name or type(plugin).__name__}"
+    try:
+        found = plugin.attachments()
+    except Exception as exc:
+        raise EngineError(f"{who}: attachments() raised {type(exc).__name__}: {exc}") from exc
+    if not (isinstance(found, dict) and all(
+            isinstance(k, str) and isinstance(v, tuple) and len(v) == 2
+            and isinstance(v[0], str) and isinstance(v[1], bytes) for k, v in found.items())):
+        raise EngineError(f"{who}: attachments() must return name -> (media type, bytes), "
+                          f"not {found!r:.80}")
+    return found
 
 
 def run_headless(profile: Profile, *, seed: int | None = None, task: str | None = None,

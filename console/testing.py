@@ -92,6 +92,15 @@ def check_declarations(cls: type[Plugin]) -> None:
         assert check_value(opt, opt.default) == "", (cls.name, opt.name, opt.default)
 
 
+def check_attachments(plugin: Plugin) -> None:
+    """``attachments()``: name -> (media type, bytes)."""
+    found = plugin.attachments()
+    assert isinstance(found, dict), f"{plugin.name}.attachments() returned {found!r:.80}"
+    for name, item in found.items():
+        assert isinstance(name, str) and isinstance(item, tuple) and len(item) == 2, name
+        assert isinstance(item[0], str) and isinstance(item[1], bytes), name
+
+
 def dummy_state(n: int = 6) -> RobotState:
     """A plausible arm state in B: TCP at (0.4, 0, 0.3), identity-like Jacobian."""
     eef = np.eye(4)
@@ -163,6 +172,7 @@ def check_input_source(cls: type[InputSource]) -> None:
             assert sample.valid is False or _finite_sample(sample), sample
     health = src.health(200 * 2_000_000)
     assert isinstance(health, SourceHealth)
+    check_attachments(src)
     src.close()
     src.close()
     assert worst < NON_BLOCKING_S, f"{cls.name}.read took {worst * 1e3:.1f} ms"
@@ -175,6 +185,7 @@ def check_mapper(cls: type[Mapper], samples: tuple[Sample, ...] | None = None) -
     mapper = cls(None, context())
     state = dummy_state()
     mapper.reset(state)
+    check_attachments(mapper)
     for v in mapper.scales().values():
         assert math.isfinite(v)
     batches = [{}] + [{"a": s} for s in samples] + [{"a": poisoned(s)} for s in samples]
@@ -218,6 +229,7 @@ def check_backend(cls: type[RobotBackend]) -> None:
     after = backend.state()
     assert _finite_state(after)
     assert np.linalg.norm(after.position - held.position) < 1e-3, "a NaN command moved the robot"
+    check_attachments(backend)
     backend.close()
     backend.close()
 
@@ -234,6 +246,7 @@ def check_task(cls: type[Task]) -> None:
         assert isinstance(status, TaskStatus)
     assert isinstance(task.result(), TrialResult)
     assert isinstance(task.view(state), TaskView)
+    check_attachments(task)
 
 
 def check_feedback(cls: type[FeedbackSink]) -> None:
@@ -244,5 +257,6 @@ def check_feedback(cls: type[FeedbackSink]) -> None:
     for f in (np.zeros(3), np.array([100.0, -80.0, 5.0]), np.full(3, np.nan)):
         fb = sink.feed(f, np.zeros(3), SafetyStatus())
         assert isinstance(fb, Feedback) and all(math.isfinite(x) for x in fb.vibration_hz)
+    check_attachments(sink)
     sink.close()
     sink.close()

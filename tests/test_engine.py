@@ -40,12 +40,19 @@ SEEN = []
 class Faulty(Mapper):
     name = "faulty"
     description = "misbehaves at a given tick"
-    options = (Option("how", "str", "raise", "raise | hang | spin | busy | garbage | nan",
-                      choices=("raise", "hang", "spin", "busy", "garbage", "nan")),
+    options = (Option("how", "str", "raise", "raise | hang | spin | busy | garbage | nan | "
+                      "attach-raise | attach-garbage",
+                      choices=("raise", "hang", "spin", "busy", "garbage", "nan",
+                               "attach-raise", "attach-garbage")),
                Option("at", "int", 50, "tick at which to misbehave", min=0))
 
     def reset(self, state):
         pass
+
+    def attachments(self):
+        if self.opts["how"] == "attach-raise":
+            raise RuntimeError("boom")
+        return {"model": b"no media type"} if self.opts["how"] == "attach-garbage" else {}
 
     def map(self, samples, mode, state, dt):
         self.n = getattr(self, "n", 0) + 1
@@ -109,6 +116,19 @@ def _faulty_profile(how: str, plugins_dir: Path):
                                     f'plugin = "faulty"\nhow = "{how}"')
     text = text.replace('plugin = "reach"', 'plugin = "free"')
     return parse_profile(text, path=plugins_dir / "p.toml", plugins_dir=plugins_dir)
+
+
+@pytest.mark.parametrize(("how", "says"), [
+    ("attach-raise", "attachments() raised RuntimeError: boom"),
+    ("attach-garbage", "attachments() must return name -> (media type, bytes), not {'model'")])
+def test_bad_attachments_stop_the_session_opening_naming_the_plugin(
+        how: str, says: str, faulty_dir: Path, tmp_path: Path) -> None:
+    session = Session(_faulty_profile(how, faulty_dir), plugins_dir=faulty_dir,
+                      record=tmp_path / "r.mcap")
+    with pytest.raises(EngineError, match=re.escape(f"plugin faulty: {says}")):
+        session.open()
+    session.close()
+    assert session.recorder is None
 
 
 @pytest.mark.parametrize("how", ["raise", "hang", "garbage", "nan"])
