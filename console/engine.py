@@ -901,23 +901,23 @@ def move_tasks(cores: set[int], *, spare: Collection[int] = ()) -> None:
                 todo.extend(k for k in map(int, kids) if k not in spare)
 
 
-def _attachments_of(plugin: Any) -> dict[str, tuple[str, bytes]]:
+def _attachments_of(plugin: Any) -> Mapping[str, tuple[str, bytes]]:
     """``plugin.attachments()``, checked.
 
     Raises:
-        EngineError: it raised, or returned something other than name -> (media type,
-            bytes); the message names the plugin.
+        EngineError: it raised, or returned something else than attachments; the message
+            names the plugin.
     """
+    from console.recording import attachments_problem
+
     who = f"plugin {type(plugin).name or type(plugin).__name__}"
     try:
         found = plugin.attachments()
     except Exception as exc:
         raise EngineError(f"{who}: attachments() raised {type(exc).__name__}: {exc}") from exc
-    if not (isinstance(found, dict) and all(
-            isinstance(k, str) and isinstance(v, tuple) and len(v) == 2
-            and isinstance(v[0], str) and isinstance(v[1], bytes) for k, v in found.items())):
-        raise EngineError(f"{who}: attachments() must return name -> (media type, bytes), "
-                          f"not {found!r:.80}")
+    problem = attachments_problem(found)
+    if problem:
+        raise EngineError(f"{who}: attachments(): {problem}")
     return found
 
 

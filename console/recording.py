@@ -408,6 +408,17 @@ def session_metadata(metadata: Mapping[str, Any]) -> dict[str, str]:
     return _with_crc(out)
 
 
+def attachments_problem(found: Any) -> str:
+    """Why ``found`` is not attachments (name -> (media type, bytes)); "" when it is."""
+    if not isinstance(found, Mapping):
+        return f"attachments must map names to (media type, bytes), not {found!r:.60}"
+    for name, item in found.items():
+        if not (isinstance(name, str) and isinstance(item, tuple) and len(item) == 2
+                and isinstance(item[0], str) and isinstance(item[1], (bytes, bytearray))):
+            return f"attachment {name!r:.60} must be (media_type: str, data: bytes)"
+    return ""
+
+
 class Recorder:
     """Writes one session to an MCAP file without ever blocking the caller.
 
@@ -454,6 +465,9 @@ class Recorder:
             raise RecordingError(f"chunk_seconds must be > 0, got {chunk_seconds!r}")
         if max_queue < 1:
             raise RecordingError(f"max_queue must be >= 1, got {max_queue!r}")
+        problem = attachments_problem(attachments or {})
+        if problem:
+            raise RecordingError(problem)
         self.path = Path(path)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -461,13 +475,8 @@ class Recorder:
                 pass
         except OSError as e:
             raise RecordingError(f"cannot create recording {self.path}: {e.strerror}") from e
-        atts = {}
-        for name, item in (attachments or {}).items():
-            if not (isinstance(item, tuple) and len(item) == 2
-                    and isinstance(item[0], str) and isinstance(item[1], (bytes, bytearray))):
-                raise RecordingError(
-                    f"attachment {name!r} must be (media_type: str, data: bytes)")
-            atts[str(name)] = (item[0], bytes(item[1]))
+        atts = {name: (media, bytes(data))
+                for name, (media, data) in (attachments or {}).items()}
         setup = {
             "path": str(self.path), "chunk_seconds": float(chunk_seconds),
             "session": session_metadata(metadata), "attachments": atts,

@@ -94,11 +94,10 @@ def check_declarations(cls: type[Plugin]) -> None:
 
 def check_attachments(plugin: Plugin) -> None:
     """``attachments()``: name -> (media type, bytes)."""
-    found = plugin.attachments()
-    assert isinstance(found, dict), f"{plugin.name}.attachments() returned {found!r:.80}"
-    for name, item in found.items():
-        assert isinstance(name, str) and isinstance(item, tuple) and len(item) == 2, name
-        assert isinstance(item[0], str) and isinstance(item[1], bytes), name
+    from console.recording import attachments_problem
+
+    problem = attachments_problem(plugin.attachments())
+    assert not problem, f"{plugin.name}.attachments(): {problem}"
 
 
 def dummy_state(n: int = 6) -> RobotState:

@@ -120,7 +120,8 @@ def _faulty_profile(how: str, plugins_dir: Path):
 
 @pytest.mark.parametrize(("how", "says"), [
     ("attach-raise", "attachments() raised RuntimeError: boom"),
-    ("attach-garbage", "attachments() must return name -> (media type, bytes), not {'model'")])
+    ("attach-garbage", "attachments(): attachment 'model' must be (media_type: str, data: "
+                       "bytes)")])
 def test_bad_attachments_stop_the_session_opening_naming_the_plugin(
         how: str, says: str, faulty_dir: Path, tmp_path: Path) -> None:
     session = Session(_faulty_profile(how, faulty_dir), plugins_dir=faulty_dir,

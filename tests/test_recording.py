@@ -447,6 +447,7 @@ def test_sample_json_round_trip_is_exact_for_odd_values() -> None:
 def test_bad_arguments_are_clear_errors(tmp_path: Path) -> None:
     with pytest.raises(RecordingError, match="attachment 'm'"):
         Recorder(tmp_path / "a.mcap", metadata={}, attachments={"m": b"raw"})  # type: ignore
+    assert not (tmp_path / "a.mcap").exists()  # refused before the file is made
     with pytest.raises(RecordingError, match="cannot create recording"):
         Recorder(tmp_path / "a.mcap" / "x" / "b.mcap", metadata={}) if (
             tmp_path / "a.mcap").write_bytes(b"") is not None else None
