@@ -356,10 +356,14 @@ class Session:
         time; without it a stall still counts as a hang); that stall is recorded, and
         counted in ``stalls``, but blames no plugin."""
         at_start = self._tick_usage
+        why = ""
         if at_start is not None:
             now = getrusage(RUSAGE_THREAD)
             cpu_s = (now.ru_utime + now.ru_stime) - (at_start.ru_utime + at_start.ru_stime)
-            if now.ru_nvcsw == at_start.ru_nvcsw and cpu_s <= self.hang_s:
+            waits = now.ru_nvcsw - at_start.ru_nvcsw
+            why = (f"; since the tick began {cpu_s * 1e3:.1f} ms on the CPU and "
+                   f"{waits} voluntary context switch{'es' * (waits != 1)}")
+            if waits == 0 and cpu_s <= self.hang_s:
                 self.stalls += 1
                 what = (f"{who} took {elapsed * 1e3:.1f} ms, {cpu_s * 1e3:.1f} ms of it on "
                         f"the CPU (the machine ran other work)")
@@ -372,7 +376,7 @@ class Session:
                 self._log_event("stall", {"call": who, "elapsed_ms": elapsed * 1e3,
                                           "cpu_ms": cpu_s * 1e3})
                 return
-        self._fault(f"{who} hung {elapsed * 1e3:.1f} ms (> {self.hang_s * 1e3:.1f} ms)")
+        self._fault(f"{who} hung {elapsed * 1e3:.1f} ms (> {self.hang_s * 1e3:.1f} ms{why})")
 
     def _fault(self, reason: str) -> None:
         assert self.governor is not None

@@ -383,6 +383,12 @@ def test_a_call_that_sleeps_or_computes_past_the_timeout_is_a_hang_in_real_time(
     assert Status.PLUGIN_FAULT in session.safety.latched
     assert "mapper hung" in session.safety.message
     assert not any(re.match(r"stall( ×\d+)?: mapper", e) for e in session.events)
+    # why it is a hang: the thread waited (slept), or it computed past the timeout
+    found = re.search(r"; since the tick began ([\d.]+) ms on the CPU and (\d+) voluntary "
+                      r"context switch", session.safety.message)
+    assert found, session.safety.message
+    cpu_ms, waits = float(found[1]), int(found[2])
+    assert (waits >= 1) if how == "hang" else (cpu_ms > 20.0), session.safety.message
     session.close()
 
 
