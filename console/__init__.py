@@ -20,6 +20,7 @@ _EXPORTS = {
                       "ModeEvent", "RobotState", "SafetyStatus", "Sample", "Snapshot",
                       "SourceHealth", "Status", "TaskSetup", "TaskStatus", "TaskView",
                       "TrialResult"),
+    "console.plausibility": ("SampleBounds", "check_sample"),
     "console.profiles": ("load_profile", "user_dir"),
     "console.trials": ("ForceStats",),
     "console.ik": ("ArmKinematics", "IKParams", "ik_step"),

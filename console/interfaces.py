@@ -16,6 +16,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from console.plausibility import SampleBounds
 from console.types import (
     Command,
     Feedback,
@@ -115,6 +116,13 @@ class Plugin:
         self.opts: dict[str, Any] = merged
         self.context = context or PluginContext(role=self.name)
 
+    @classmethod
+    def check_options(cls, opts: Mapping[str, Any]) -> dict[str, str]:
+        """Combinations of valid options the plugin would refuse when it runs, so that
+        ``teleop profile check`` reports them: option name -> why ({} when none).
+        ``opts`` are the validated options with defaults filled in."""
+        return {}
+
     def attachments(self) -> dict[str, tuple[str, bytes]]:
         """What the session's recording must carry to replay this plugin (a gesture model,
         a calibration read from the operator's files): name -> (media type, bytes). Asked
@@ -132,6 +140,12 @@ class InputSource(Plugin, abc.ABC):
     """
 
     kind: ClassVar[str] = ""
+    bounds: ClassVar[SampleBounds | None] = None
+    """The physical range of this source's samples (``console.SampleBounds``): per value
+    key its range, unit quaternions, the fastest change a person or the device can make,
+    and its shape. A sample outside them is a bad reading (INVALID_INPUT for this
+    source), never motion; the contract suite checks that the source's own samples pass.
+    None: only finiteness is checked."""
 
     def open(self) -> None:
         """Connect / start. Calling it twice is harmless."""

@@ -400,7 +400,14 @@ class _Validator:
             hint = _did_you_mean(name, self.registry.names(kind))
             self.err(path + ("plugin",), f"{where} plugin: {exc}{hint}")
             return None
-        return PluginSpec(name, self.options(path, table, cls.options, owner=name))
+        options = self.options(path, table, cls.options, owner=name)
+        try:
+            refused = dict(cls.check_options(options))
+        except Exception as exc:  # noqa: BLE001 - a plugin's bug, reported as a problem
+            refused = {"plugin": f"{name}.check_options raised {type(exc).__name__}: {exc}"}
+        for key, message in refused.items():
+            self.err(path + (key,), f"{'.'.join(path)}.{key}: {message}")
+        return PluginSpec(name, options)
 
     def options(self, path: tuple[str, ...], table: dict, declared: tuple[Option, ...] | Any,
                 owner: str | None = None) -> dict[str, Any]:

@@ -32,6 +32,7 @@ from console.interfaces import (
     RobotBackend,
     Task,
 )
+from console.plausibility import SampleBounds, check_sample
 from console.profiles import check_value
 from console.types import (
     Command,
@@ -153,14 +154,17 @@ def poisoned(sample: Sample) -> Sample:
 
 def check_input_source(cls: type[InputSource]) -> None:
     """Defaults construct; open/close twice; wants_view is a bool; read never blocks;
-    samples finite or invalid."""
+    samples finite or invalid; valid samples within the class's declared ``bounds``."""
     check_declarations(cls)
+    assert cls.bounds is None or isinstance(cls.bounds, SampleBounds), \
+        f"{cls.name}.bounds must be a SampleBounds or None"
     src = cls(None, context())
     src.open()
     src.open()
     state = dummy_state()
     view = TaskView(0, state.position, state.gripper)
     worst = 0.0
+    previous: Sample | None = None
     for k in range(100):
         assert isinstance(src.wants_view(k * 2_000_000), bool), "wants_view must be a bool"
         src.observe(state, view)
@@ -169,6 +173,10 @@ def check_input_source(cls: type[InputSource]) -> None:
         if sample is not None:
             assert isinstance(sample, Sample)
             assert sample.valid is False or _finite_sample(sample), sample
+            if sample.valid:
+                problem = check_sample(sample, cls.bounds, previous)
+                assert not problem, f"{cls.name} sample outside its bounds: {problem}"
+                previous = sample
     health = src.health(200 * 2_000_000)
     assert isinstance(health, SourceHealth)
     check_attachments(src)

@@ -16,6 +16,7 @@ from console import (
     Option,
     RobotState,
     Sample,
+    SampleBounds,
     SourceHealth,
     TaskView,
 )
@@ -27,6 +28,9 @@ class ScriptedSource(InputSource):
     name = "scripted"
     description = "follow waypoints (or the task's target) with a bounded P-law (test fixture)"
     kind = "eef"
+    bounds = SampleBounds(ranges={"twist": (-2.0, 2.0), "target": (-5.0, 5.0)},
+                          shapes={"twist": (6,), "target": (3,)})
+    """The speed cap's and the waypoints' option bounds (m/s, m in B)."""
     options = (
         Option("waypoints", "floats", [], "flat list x1,y1,z1,x2,... in B (m); empty = task "
                "target", min=-5.0, max=5.0),

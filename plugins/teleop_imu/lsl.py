@@ -15,24 +15,80 @@ sample invalid (the governor answers INVALID_INPUT); the measured rate below
 source reports disconnected and stops producing (STALE_INPUT), drops the inlet and
 resolves again; on reacquire the engine re-anchors the mapper (never a jump).
 Networking runs in a background thread; ``open``/``read`` never block.
+
+LSL stays on this machine unless the user says otherwise: before liblsl first reads its
+configuration, ``open`` writes an ``lsl_api.cfg`` (``ResolveScope = machine``: stream
+queries go to 127.0.0.1 only, TTL 0; ``ListenAddress = 127.0.0.1``; IPv6 off) to a private
+temporary folder (0700) and points ``LSLAPICFG`` at it — unless ``LSLAPICFG`` is already
+set, which then wins (set it to your own file to read IMUs from another host).
 """
 
 from __future__ import annotations
 
+import atexit
 import collections
 import math
+import os
+import shutil
+import tempfile
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 
-from console import InputSource, ModeEvent, Option, Sample, SourceHealth
+from console import InputSource, ModeEvent, Option, Sample, SampleBounds, SourceHealth
 
 CHANNELS = 21
 MARKERS = {e.value: e for e in (ModeEvent.START, ModeEvent.STOP, ModeEvent.CLUTCH,
                                  ModeEvent.COARSE, ModeEvent.FINE, ModeEvent.GRIPPER_OPEN,
                                  ModeEvent.GRIPPER_CLOSE)}
 CALIB_MARKERS = {"calib_stand": 1.0, "calib_stoop": 2.0, "calib_end": 0.0}
+MAX_GYRO_RAD_S = 35.0
+"""A gyro reading beyond this (rad/s) is not a measurement: 35 rad/s ≈ 2000 °/s, the
+widest full-scale range of the MEMS gyros in wearable IMUs (±2000 °/s)."""
+IMU_BOUNDS = SampleBounds(
+    ranges={"gyro": (-MAX_GYRO_RAD_S, MAX_GYRO_RAD_S), "calib": (0.0, 2.0),
+            "truth": (-5.0, 5.0)},
+    unit_quaternions=("quat",),
+    shapes={"quat": (3, 4), "gyro": (3, 3), "calib": (1,), "truth": (3,)})
+"""The physical range of ``imu`` samples (``InputSource.bounds``); ``truth`` (m, in ``G``)
+is the simulated motion-capture channel."""
+
+
+LOCAL_CONFIG = """\
+; written by teleop-console (imu-lsl): Lab Streaming Layer stays on this machine
+[ports]
+IPv6 = disable
+[multicast]
+ResolveScope = machine
+ListenAddress = 127.0.0.1
+[lab]
+KnownPeers = {127.0.0.1}
+"""
+"""The liblsl configuration ``imu-lsl`` uses unless ``LSLAPICFG`` names another."""
+_written: Path | None = None
+
+
+def keep_lsl_local() -> Path | None:
+    """Point ``LSLAPICFG`` at ``LOCAL_CONFIG`` in a private temp folder, unless the user set
+    ``LSLAPICFG``; return the file written (None: the user's own is used). Call before
+    liblsl first resolves or opens a stream in this process: it reads its configuration
+    once. The folder is removed when the process exits."""
+    global _written
+    current = os.environ.get("LSLAPICFG")
+    if current and (_written is None or Path(current) != _written):
+        return None
+    if _written is None or not _written.is_file():
+        folder = Path(tempfile.mkdtemp(prefix="teleop-lsl-"))  # 0700
+        path = folder / "lsl_api.cfg"
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(LOCAL_CONFIG)
+        atexit.register(shutil.rmtree, folder, ignore_errors=True)
+        _written = path
+    os.environ["LSLAPICFG"] = str(_written)
+    return _written
 
 
 def split_channels(row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -65,6 +121,7 @@ class ImuLslSource(InputSource):
     name = "imu-lsl"
     description = "live IMUs over LSL: 3 x (quat wxyz + gyro xyz) = 21 channels, button markers"
     kind = "imu"
+    bounds = IMU_BOUNDS
     options = (
         Option("stream", "str", "teleop-imu", "LSL data stream name (21 channels)"),
         Option("marker_stream", "str", "teleop-imu-button", "LSL marker stream name ('' = none)"),
@@ -101,6 +158,7 @@ class ImuLslSource(InputSource):
     def open(self) -> None:
         if self._thread is not None and self._thread.is_alive():
             return
+        keep_lsl_local()
         self._stop = stop = threading.Event()   # one per opening: old threads keep theirs
         self._thread = threading.Thread(target=self._run, args=(stop,), daemon=True,
                                         name=f"imu-lsl {self.opts['stream']}")

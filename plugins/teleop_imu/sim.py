@@ -50,6 +50,7 @@ from console import (
     TaskView,
 )
 from teleop_imu import body, operator, skeleton
+from teleop_imu.lsl import IMU_BOUNDS
 from teleop_imu.mapper import TWIST_FRAMES
 
 BEHAVIOURS = ("auto", "pick-place", "circle", "heading", "reach", "still")
@@ -63,6 +64,7 @@ class ImuSimSource(InputSource):
     name = "imu-sim"
     description = "simulated IMU-CWR operator (real-length arm, mounts, gyro noise, delay, button)"
     kind = "imu"
+    bounds = IMU_BOUNDS
     options = (
         Option("behaviour", "str", "auto", "what the operator does (auto = from the task)",
                choices=BEHAVIOURS),

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from console import InputSource, ModeEvent, Option, Sample, SourceHealth
+from console import InputSource, ModeEvent, Option, Sample, SampleBounds, SourceHealth
 
 KEYS = {
     "up": (3, +1.0), "down": (3, -1.0),          # ±x (forward / back)
@@ -24,6 +24,9 @@ class KeyboardSource(InputSource):
     name = "keyboard"
     description = "drive the EEF from the console keyboard (arrows, page up/down, g, enter)"
     kind = "eef"
+    bounds = SampleBounds(ranges={"twist": (-0.25, 0.25), "gripper": (0.0, 1.0)},
+                          shapes={"twist": (6,), "gripper": (1,)})
+    """One axis at most ``speed`` (≤ 0.25 m/s), the gripper 0 or 1."""
     options = (
         Option("speed", "float", 0.05, "linear speed while a key is held (m/s)", min=0.0,
                max=0.25),

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from console import GestureReading, ModeEvent, Sample, quat_from_matrix
+from console import GestureReading, ModeEvent, Sample, SampleBounds, quat_from_matrix
 from teleop_leap.features import bending_angles
 from teleop_leap.gestures import GestureClassifier
 from teleop_leap.protocol import HandFrame
@@ -53,6 +53,28 @@ GESTURE_EVENTS: dict[int, ModeEvent] = {
 HELD_RELEASE: dict[int, ModeEvent] = {7: ModeEvent.SINGLE_AXIS_RELEASED}
 """Held gestures and the event their release triggers."""
 EVENT_GESTURES: dict[ModeEvent, int] = {v: k for k, v in GESTURE_EVENTS.items()}
+
+TRACKING_RANGE_M = 1.2
+"""A palm coordinate farther than this from the sensor (m, in ``L``) is not a hand the
+sensor saw: the longest documented tracking range of the devices serving this protocol is
+1.1 m (Ultraleap Leap Motion Controller 2, 10–110 cm; the original controller 80 cm since
+the Orion software, 60 cm before), plus 0.1 m."""
+MAX_HAND_SPEED = 10.0
+"""The fastest palm a person makes (m/s): fast aimed reaches peak at 1–2 m/s, Olympic
+boxers' punches average 9.1 m/s (Walilko, Viano & Bir 2005, Br J Sports Med 39:710).
+Frames read 2 ms apart in engine time that were captured 9 ms apart (WebSocket jitter)
+show 4.5× the true speed, so a 2 m/s reach still passes; a 0.1 m tracking jump between
+two frames at 110 Hz (11 m/s) does not."""
+HANDS_BOUNDS = SampleBounds(
+    ranges={"right_present": (0.0, 1.0), "left_present": (0.0, 1.0),
+            "right_palm": (-TRACKING_RANGE_M, TRACKING_RANGE_M),
+            "truth": (-TRACKING_RANGE_M, TRACKING_RANGE_M),
+            "left_angles": (0.0, np.pi), "target": (-5.0, 5.0)},
+    unit_quaternions=("right_quat",),
+    max_rate={"right_palm": MAX_HAND_SPEED},
+    shapes={"right_present": (), "left_present": (), "right_palm": (3,), "right_quat": (4,),
+            "left_angles": (5,), "truth": (3,), "target": (3,)})
+"""The physical range of the ``hands`` samples above (``InputSource.bounds``)."""
 
 
 class Debouncer:

@@ -10,11 +10,15 @@ under the operator's user dir, where ``teleop gestures enroll`` writes).
 from __future__ import annotations
 
 import asyncio
+import ipaddress
 import json
 import tempfile
 import threading
 import time
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
+from urllib.parse import urlsplit
 
 import numpy as np
 
@@ -29,7 +33,7 @@ from console import (
 )
 from teleop_leap.gestures import GestureClassifier
 from teleop_leap.operator import OperatorParams, Seen, SimOperator
-from teleop_leap.pipeline import HandPipeline
+from teleop_leap.pipeline import HANDS_BOUNDS, HandPipeline
 from teleop_leap.protocol import FrameError, HandFrame, parse_message
 from teleop_leap.training import load_model
 
@@ -44,6 +48,31 @@ _COMMON = (
 )
 
 
+def url_problem(url: str, allow_remote: bool) -> str:
+    """Why ``leap-ws`` refuses ``url`` ('' when it does not): a ws:// or wss:// URL whose
+    host is this machine (``localhost``, 127.0.0.0/8, ::1), unless ``allow_remote``. Host
+    names are not resolved: any name but ``localhost`` counts as another host."""
+    try:
+        parts = urlsplit(url)
+        host = parts.hostname or ""
+    except ValueError as exc:
+        return f"{url!r} is not a URL: {exc}"
+    if parts.scheme not in ("ws", "wss"):
+        return f"{url!r}: must start with ws:// or wss://"
+    if not host:
+        return f"{url!r} names no host"
+    if allow_remote:
+        return ""
+    try:
+        local = host == "localhost" or ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        local = False
+    if local:
+        return ""
+    return (f"{url!r}: host {host!r} is not this machine (loopback); hand tracking from "
+            "another host needs allow_remote = true")
+
+
 def _model_bytes(clf: GestureClassifier) -> bytes:
     with tempfile.TemporaryDirectory() as d:
         return clf.save(Path(d) / "model.npz", **clf.meta).read_bytes()
@@ -53,6 +82,7 @@ class _HandsSource(InputSource):
     """Shared: the gesture model, the pipeline, health bookkeeping."""
 
     kind = "hands"
+    bounds = HANDS_BOUNDS
 
     def _load(self) -> None:
         self.classifier = load_model(self.opts["model"], self.context.user_dir)
@@ -213,14 +243,22 @@ class LeapWsSource(_HandsSource):
                min=0.01, max=60.0),
         Option("silence_s", "float", 0.1, "no message for this long = no hands (s)",
                min=0.005, max=10.0),
+        Option("allow_remote", "bool", False, "accept a url whose host is not this machine "
+               "(frames then cross the network unauthenticated)"),
     )
+
+    @classmethod
+    def check_options(cls, opts: Mapping[str, Any]) -> dict[str, str]:
+        """The url must be ws:// or wss:// on this machine unless allow_remote."""
+        problem = url_problem(str(opts.get("url", "")), bool(opts.get("allow_remote")))
+        return {"url": problem} if problem else {}
 
     def open(self) -> None:
         if getattr(self, "_thread", None) is not None:
             return
-        url = str(self.opts["url"])
-        if not url.startswith(("ws://", "wss://")):
-            raise DeviceError(f"leap-ws.url {url!r}: must start with ws:// or wss://")
+        problem = url_problem(str(self.opts["url"]), bool(self.opts["allow_remote"]))
+        if problem:
+            raise DeviceError(f"leap-ws.url {problem}")
         self._load()
         self._lock = threading.Lock()
         self._newest: HandFrame | None = None

@@ -32,7 +32,20 @@ import math
 
 import numpy as np
 
-from console import InputSource, ModeEvent, Option, RobotState, Sample, SourceHealth, TaskView
+from console import (
+    InputSource,
+    ModeEvent,
+    Option,
+    RobotState,
+    Sample,
+    SampleBounds,
+    SourceHealth,
+    TaskView,
+)
+
+MAX_HAND_SPEED = 10.0
+"""No person's hand moves faster (m/s; Olympic boxers' punches average 9.1 m/s, Walilko,
+Viano & Bir 2005); the simulated operators' twists are hand motion (rad/s alike)."""
 
 OBJECT_HALF_HEIGHT = {"cylinder": 0.04, "peg": 0.05}
 GRASP_ABOVE_CENTER = {"cylinder": 0.0, "peg": 0.025}
@@ -228,6 +241,9 @@ class OracleSource(InputSource):
     name = "oracle"
     description = "simulated perfect operator: plans the task from its view, emits EEF twists"
     kind = "eef"
+    bounds = SampleBounds(ranges={"twist": (-MAX_HAND_SPEED, MAX_HAND_SPEED),
+                                  "gripper": (0.0, 1.0)},
+                          shapes={"twist": (6,), "gripper": (1,)})
     sloppy = False
     options = (
         Option("rate_hz", "float", 100.0, "sample rate (Hz)", min=1.0, max=2000.0),
