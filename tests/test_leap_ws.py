@@ -15,7 +15,7 @@ from teleop_leap.mapper import IncrementalMapper
 from teleop_leap.protocol import VERSION_MESSAGE, frame_json, hand_json, parse_frame
 from teleop_leap.sources import LeapWsSource
 
-from console import Mode, ModeEvent, PluginContext
+from console import Mode, ModeEvent, PluginContext, check_sample
 
 LEFT_WRIST = np.array([-0.12, 0.25, 0.02])
 
@@ -179,6 +179,24 @@ def test_live_stream_gives_si_samples_and_debounced_gestures_without_blocking(se
     finally:
         src.close()
         src.close()
+
+
+def test_live_samples_pass_the_bounds_and_a_palm_5_m_away_does_not(service):
+    src = _source(service.port)
+    try:
+        service.set(left=1)
+        samples, _ = _pump(src, 0.6)
+        service.set(right=np.array([0.010, 5.0, -0.030]))  # a tracking glitch, far away
+        far, _ = _pump(src, 0.4)
+    finally:
+        src.close()
+    assert len(samples) > 20
+    previous = None
+    for s in samples:
+        assert check_sample(s, LeapWsSource.bounds, previous) == "", s
+        previous = s
+    problems = {check_sample(s, LeapWsSource.bounds, None) for s in far[5:]}
+    assert problems == {"right_palm[1] = 5 outside [-1.2, 1.2]"}, problems
 
 
 def test_hand_loss_and_service_silence_go_stale_then_stop_and_reanchor(service):
