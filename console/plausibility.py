@@ -75,7 +75,10 @@ def check_sample(sample: Sample, bounds: SampleBounds | None, previous: Sample |
     rules = bounds._rules if bounds is not None else {}
     dt = 0.0 if previous is None else (sample.t_ns - previous.t_ns) * 1e-9
     for key, value in sample.values.items():
-        a = value if type(value) is np.ndarray else np.asarray(value, dtype=float)
+        a = value if type(value) is np.ndarray and value.dtype.kind in "fiub" else \
+            _numbers(value)
+        if a is None:
+            return f"{key} is not an array of real numbers ({type(value).__name__})"
         flat = a.ravel().tolist()
         # a sum is finite unless an element is inf/nan or the sum overflows
         if not math.isfinite(sum(flat)) and not all(map(math.isfinite, flat)):
@@ -99,6 +102,15 @@ def check_sample(sample: Sample, bounds: SampleBounds | None, previous: Sample |
             if problem:
                 return problem
     return ""
+
+
+def _numbers(value: object) -> np.ndarray | None:
+    """``value`` as a float array, None when it is no array of real numbers."""
+    try:
+        a = np.asarray(value)
+        return np.asarray(a, dtype=float) if a.dtype.kind in "fiub" else None
+    except (TypeError, ValueError):
+        return None
 
 
 def _quaternions(key: str, shape: tuple[int, ...], flat: list[float]) -> str:

@@ -66,6 +66,13 @@ def test_nan_or_inf_marked_valid_is_caught_even_without_bounds():
                         None) == ""
 
 
+def test_values_that_are_not_real_numbers():
+    for value in ("abc", np.array(["a", "b"]), np.array([1j]), {"x": 1}, [[1.0], [2.0, 3.0]]):
+        assert check_sample(Sample(0, "x", "eef", {"v": value}), None, None).startswith(
+            "v is not an array of real numbers"), value
+    assert check_sample(Sample(0, "x", "eef", {"v": [0.5, 1]}), None, None) == ""
+
+
 def test_a_1e30_twist_is_out_of_range():
     problem = check_sample(_eef([0, 0, 0, 1e30, 0, 0]), OracleSource.bounds, None)
     assert problem == "twist[3] = 1e+30 outside [-10, 10]"
