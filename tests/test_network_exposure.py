@@ -107,6 +107,23 @@ def test_keep_lsl_local_leaves_a_user_setting_alone(monkeypatch, tmp_path: Path)
     assert os.environ["LSLAPICFG"] == str(tmp_path / "theirs.cfg")
 
 
+def test_imu_lsl_refuses_to_open_when_it_cannot_keep_lsl_local(monkeypatch, tmp_path: Path):
+    import tempfile
+
+    from teleop_imu import lsl
+
+    not_a_dir = tmp_path / "tmp-is-a-file"
+    not_a_dir.write_text("")
+    monkeypatch.delenv("LSLAPICFG", raising=False)
+    monkeypatch.setattr(lsl, "_written", None)
+    monkeypatch.setattr(tempfile, "tempdir", str(not_a_dir))
+    src = lsl.ImuLslSource({"stream": "nowhere", "marker_stream": ""})
+    with pytest.raises(DeviceError, match=f"imu-lsl: cannot write the machine-only LSL "
+                                          f"configuration in {not_a_dir}: .*set LSLAPICFG"):
+        src.open()
+    assert src._thread is None and "LSLAPICFG" not in os.environ
+
+
 # ------------------------------------------------------------------ leap-ws hosts
 
 def test_url_problem_accepts_this_machine_only():

@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from console import InputSource, ModeEvent, Option, Sample, SampleBounds, SourceHealth
+from console import DeviceError, InputSource, ModeEvent, Option, Sample, SampleBounds, SourceHealth
 
 CHANNELS = 21
 MARKERS = {e.value: e for e in (ModeEvent.START, ModeEvent.STOP, ModeEvent.CLUTCH,
@@ -74,17 +74,26 @@ def keep_lsl_local() -> Path | None:
     """Point ``LSLAPICFG`` at ``LOCAL_CONFIG`` in a private temp folder, unless the user set
     ``LSLAPICFG``; return the file written (None: the user's own is used). Call before
     liblsl first resolves or opens a stream in this process: it reads its configuration
-    once. The folder is removed when the process exits."""
+    once. The folder is removed when the process exits.
+
+    Raises:
+        DeviceError: the file cannot be written (LSL is not opened to the network instead).
+    """
     global _written
     current = os.environ.get("LSLAPICFG")
     if current and (_written is None or Path(current) != _written):
         return None
     if _written is None or not _written.is_file():
-        folder = Path(tempfile.mkdtemp(prefix="teleop-lsl-"))  # 0700
-        path = folder / "lsl_api.cfg"
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
-        with os.fdopen(fd, "w") as f:
-            f.write(LOCAL_CONFIG)
+        try:
+            folder = Path(tempfile.mkdtemp(prefix="teleop-lsl-"))  # 0700
+            path = folder / "lsl_api.cfg"
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
+            with os.fdopen(fd, "w") as f:
+                f.write(LOCAL_CONFIG)
+        except OSError as exc:
+            raise DeviceError(f"imu-lsl: cannot write the machine-only LSL configuration in "
+                              f"{tempfile.gettempdir()}: {exc.strerror}; set LSLAPICFG to an "
+                              "lsl_api.cfg of your own") from exc
         atexit.register(shutil.rmtree, folder, ignore_errors=True)
         _written = path
     os.environ["LSLAPICFG"] = str(_written)
