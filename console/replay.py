@@ -22,8 +22,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from console.errors import ConsoleError, RecordingError
+from console.errors import ConsoleError, PluginError, RecordingError
 from console.interfaces import InputSource, Option
+from console.plausibility import SampleBounds
 from console.types import Sample, SourceHealth
 
 if TYPE_CHECKING:
@@ -41,7 +42,9 @@ class ReplaySource(InputSource):
     with ``now_ns ≥ t``; when several fall into one read (a coarser period), the newest
     is returned carrying the mode events of all of them, so no event is lost. The
     recording is loaded in ``open``; a missing or unreadable file leaves the source
-    disconnected (``health`` says why), it never raises.
+    disconnected (``health`` says why), it never raises. Once open, ``bounds`` (on the
+    instance) are those of the plugin that recorded the role, so its samples are judged
+    as they were live.
     """
 
     name = "replay"
@@ -92,6 +95,7 @@ class ReplaySource(InputSource):
                              for t, s in self._samples]
         span = (self._samples[-1][0] - self._samples[0][0]) / 1e9
         self._rate = (len(self._samples) - 1) / span if span > 0 else 0.0
+        self.bounds = _recorded_bounds(rec.session, role)
         self._loaded = True
 
     def close(self) -> None:
@@ -127,6 +131,22 @@ class ReplaySource(InputSource):
     def finished(self) -> bool:
         """Every recorded sample has been handed back."""
         return self._loaded and self._i >= len(self._samples)
+
+
+def _recorded_bounds(session: dict, role: str) -> SampleBounds | None:
+    """The declared bounds of the input plugin that recorded ``role`` (None when the
+    recording does not say which, or that plugin is not installed here)."""
+    inputs = _json_dict(session.get("effective_profile")).get("input")
+    spec = inputs.get(role) if isinstance(inputs, dict) else None
+    plugin = spec.get("plugin") if isinstance(spec, dict) else None
+    if not isinstance(plugin, str):
+        return None
+    from console.plugins import registry
+
+    try:
+        return registry().get("input", plugin).bounds
+    except PluginError:
+        return None
 
 
 # ---------------------------------------------------------------------------------------

@@ -13,10 +13,19 @@ from teleop_keyboard.source import KeyboardSource
 from teleop_leap.pipeline import HANDS_BOUNDS, MAX_HAND_SPEED, TRACKING_RANGE_M
 from teleop_mujoco.oracle import OracleSource
 
-from console import InputSource, Sample, SampleBounds, SourceHealth, check_sample, load_profile
+from console import (
+    InputSource,
+    PluginContext,
+    Sample,
+    SampleBounds,
+    SourceHealth,
+    check_sample,
+    load_profile,
+)
 from console.engine import run_headless
 from console.plugins import registry
 from console.recording import open_reader
+from console.replay import ReplaySource
 from console.testing import check_input_source
 
 MS = 1_000_000
@@ -194,6 +203,10 @@ def test_real_samples_of_each_source_pass_its_bounds(tmp_path: Path, name, secon
             previous = sample
             checked += 1
         assert checked > 100 and moving > 50, (spec.plugin, checked, moving)
+        replay = ReplaySource({"file": str(out)}, PluginContext(role=role))
+        assert replay.bounds is None
+        replay.open()
+        assert replay.bounds is cls.bounds  # a replay judges the samples as the live run did
 
 
 def test_keyboard_samples_pass_its_bounds():
