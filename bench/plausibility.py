@@ -3,7 +3,8 @@
 The samples are real: a few seconds of ``demo-imu`` (imu-sim) and ``demo-leap`` (leap-sim)
 run headless and recorded; every valid sample is checked against its source's bounds and
 its predecessor, as the engine does every tick. Exit code 1 when a call costs more than
-1 % of the tick (20 µs).
+1 % of the tick (20 µs of CPU time; the wall time, which a loaded host inflates, is shown
+beside it).
 
     .venv/bin/python bench/plausibility.py [--repeat 20]
 """
@@ -36,16 +37,19 @@ def _samples(name: str, seconds: float, overrides: list[str]) -> tuple[type, lis
     return registry().get("input", spec.plugin), samples
 
 
-def _time(cls: type, samples: list, repeat: int) -> float:
+def _time(cls: type, samples: list, repeat: int) -> tuple[float, float]:
+    """(CPU, wall) seconds per call; on a loaded host the wall time includes waiting for
+    a core, the CPU time does not."""
     bounds = cls.bounds
     pairs = list(zip([None, *samples[:-1]], samples, strict=True))
     for previous, sample in pairs:  # warm-up, and every one must pass
         assert check_sample(sample, bounds, previous) == ""
-    t0 = time.perf_counter()
+    c0, t0 = time.thread_time(), time.perf_counter()
     for _ in range(repeat):
         for previous, sample in pairs:
             check_sample(sample, bounds, previous)
-    return (time.perf_counter() - t0) / (repeat * len(pairs))
+    n = repeat * len(pairs)
+    return (time.thread_time() - c0) / n, (time.perf_counter() - t0) / n
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -57,12 +61,12 @@ def main(argv: list[str] | None = None) -> int:
                                    ("hands (leap-sim)", "demo-leap", [])):
         cls, samples = _samples(name, 4.0, overrides)
         keys = max(len(s.values) for s in samples)
-        per_call = _time(cls, samples, args.repeat)
-        share = per_call / TICK_S
+        cpu, wall = _time(cls, samples, args.repeat)
+        share = cpu / TICK_S
         ok &= share <= TARGET
-        print(f"{label}: {len(samples)} samples (up to {keys} keys): {per_call * 1e6:.2f} us "
+        print(f"{label}: {len(samples)} samples (up to {keys} keys): {cpu * 1e6:.2f} us CPU "
               f"per check_sample = {100 * share:.2f} % of the {TICK_S * 1e3:g} ms tick "
-              f"(target <= {100 * TARGET:g} %)")
+              f"(target <= {100 * TARGET:g} %); wall {wall * 1e6:.2f} us")
     return 0 if ok else 1
 
 
