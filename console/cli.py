@@ -39,6 +39,7 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, help="stop the trial after S seconds")
     p.add_argument("--realtime", action="store_true", help="pace at wall-clock rate")
     p.add_argument("--record", metavar="PATH", help="record the session to this MCAP file")
+    p.add_argument("--overwrite", action="store_true", help="let --record replace a file")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a profile value, e.g. mapper.eps_l=4 (repeatable)")
     p.add_argument("--json", action="store_true", help="print the report as one JSON line")
@@ -53,7 +54,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise _usage(f"--duration must be > 0, got {args.duration}")
     report = run_headless(profile, seed=args.seed, task=args.task, operator=args.operator,
                           duration_s=args.duration, realtime=args.realtime, record=args.record,
-                          plugins_dir=args.plugins_dir)
+                          plugins_dir=args.plugins_dir, overwrite=args.overwrite)
     if args.json:
         print(json.dumps(report))
     else:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import dataclasses
 import gc
 import hashlib
 import math
@@ -181,7 +182,7 @@ class Session:
                  record: str | Path | None = None, realtime: bool = False,
                  stage_timing: bool = False, plugins_dir: str | Path | None = None,
                  own_process: bool = False,
-                 recorded: Mapping[str, bytes] | None = None) -> None:
+                 recorded: Mapping[str, bytes] | None = None, overwrite: bool = False) -> None:
         from console.plugins import registry
 
         self.profile = profile
@@ -239,6 +240,7 @@ class Session:
         self._active_prev: frozenset[Status] = frozenset()
         self.task_done = False
         self.record_path = Path(record) if record else None
+        self.overwrite = overwrite  # the recording may replace an existing file
         self.recorder: Any = None
         self._opened = False
         self._homed_at = -1  # self.ticks when the task was last reset and the robot homed
@@ -324,6 +326,11 @@ class Session:
         result = self.task.result()
         if self.trial_running:
             self.trial_running = False
+            rec = self.recorder
+            if rec is not None and not self.realtime and rec.sync():  # no deadline here
+                self._fault(f"recording failed: {rec.error}")  # as a real-time tick would
+            if rec is not None and rec.error and result.success:
+                result = dataclasses.replace(result, success=False)  # not a clean trial
             self.results.append((self.mapper.scale_label(), result))
             self._log_event("trial_stop", {"trial": self.trial})
             if self.recorder is not None:
@@ -539,7 +546,8 @@ class Session:
         if self.recorder is not None:
             self.recorder.log("/safety", now_ns, {
                 "code": self.safety.code.name, "active": sorted(c.name for c in active),
-                "latched": sorted(c.name for c in self.safety.latched),
+                "latched": sorted(c.name for c in {*self.safety.latched, *(
+                self.governor.latched if self.governor is not None else ())}),
                 "message": self.safety.message})
         self._active_prev = active
 
@@ -682,7 +690,8 @@ class Session:
             "deadline_misses": self.deadline_misses if self.realtime else None,
             "tick_p50_us": p50, "tick_p99_us": p99,
             "safety_events": dict(sorted(self.safety_events.items())),
-            "latched": sorted(c.name for c in self.safety.latched),
+            "latched": sorted(c.name for c in {*self.safety.latched, *(
+                self.governor.latched if self.governor is not None else ())}),
         }
         out.update(result.to_dict())
         if self.record_path is not None:
@@ -714,7 +723,8 @@ class Session:
             attachments.update(_attachments_of(plugin))
         meta["attachment_sha256"] = {name: hashlib.sha256(data).hexdigest()
                                      for name, (_, data) in sorted(attachments.items())}
-        self.recorder = Recorder(self.record_path, metadata=meta, attachments=attachments)
+        self.recorder = Recorder(self.record_path, metadata=meta, attachments=attachments,
+                                 overwrite=self.overwrite)
 
     def _log_event(self, kind: str, data: dict) -> None:
         if self.recorder is not None:
@@ -929,15 +939,17 @@ def run_headless(profile: Profile, *, seed: int | None = None, task: str | None 
                  operator: str | None = None, duration_s: float | None = None,
                  realtime: bool = False, record: str | Path | None = None,
                  plugins_dir: str | Path | None = None,
-                 recorded: Mapping[str, bytes] | None = None) -> dict[str, Any]:
+                 recorded: Mapping[str, bytes] | None = None,
+                 overwrite: bool = False) -> dict[str, Any]:
     """Run one trial without a UI and return the report (the ``teleop run --json`` object);
-    ``recorded``: the attachments of the recording a replay replays."""
+    ``recorded``: the attachments of the recording a replay replays; ``overwrite``: the
+    recording may replace an existing file."""
     if task:
         profile = profile.with_task(task)
     if operator:
         profile = profile.with_operator(operator)
     session = Session(profile, seed=seed, record=record, realtime=realtime,
-                      plugins_dir=plugins_dir, recorded=recorded)
+                      plugins_dir=plugins_dir, recorded=recorded, overwrite=overwrite)
     try:
         session.open()
         if realtime:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -164,6 +165,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--record", metavar="OUT",
                         help="record the replay here (default beside FILE: FILE.replay.mcap, "
                         "or FILE.replay-<profile>-<key=value…>.mcap)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="let the replay's recording replace an existing file")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -178,8 +181,8 @@ def replay_plan(file: str | Path, *, profile: str | None = None,
     from console.profiles import PluginSpec, load_profile, parse_profile
     from console.recording import open_reader
 
+    rec = open_reader(file)  # one clear line for a missing file, a symlink loop, a FIFO
     path = Path(file).resolve()
-    rec = open_reader(path)
     if not rec.is_mcap:
         raise RecordingError(f"{file}: not an MCAP recording")
     s = rec.session
@@ -297,16 +300,17 @@ def _as_intended(cmds: list[OperatorCommand], running: bool) -> list[OperatorCom
     return out
 
 
-def replay_session(plan: dict[str, Any], record: str | Path | None) -> list[dict[str, Any]]:
+def replay_session(plan: dict[str, Any], record: str | Path | None,
+                   overwrite: bool = False) -> list[dict[str, Any]]:
     """Replay a console session: tick at the recorded tick times and apply the operator's
     commands after the ticks they followed, as the console's engine did (trials started,
     stopped and ended by their task, scales set, e-stops), headless; trials start and stop
-    where the operator started and stopped them (``_as_intended``). Returns each trial's
-    result dict in order."""
+    where the operator started and stopped them (``_as_intended``); ``overwrite``: the
+    recording may replace an existing file. Returns each trial's result dict in order."""
     from console.engine import Session
 
     session = Session(plan["profile"], seed=plan["seed"], record=record,
-                      recorded=plan["recorded"])
+                      recorded=plan["recorded"], overwrite=overwrite)
     commands = dict(plan["commands"])  # each applied once, after the first tick at its time
     try:
         session.open()
@@ -375,15 +379,18 @@ def run(args: argparse.Namespace) -> int:
     plan = replay_plan(args.file, profile=args.profile, overrides=args.set)
     out = Path(args.record) if args.record else default_output(args.file, args.profile,
                                                                 args.set)
-    if out.resolve() == Path(args.file).resolve():
+    if os.path.realpath(out) == os.path.realpath(args.file):  # (a link loop: no error)
         raise ConsoleError("--record must not overwrite the recording being replayed")
+    damage = list(plan["recording"].damage)
+    for line in damage:  # what the replay lacks (a lost chunk: its inputs), said up front
+        print(f"warning: {args.file}: {line}", file=sys.stderr)
     if plan["commands"]:  # a console session: its ticks and operator commands
-        replays = replay_session(plan, out)
+        replays = replay_session(plan, out, overwrite=args.overwrite)
         originals = plan["originals"]
     else:
         replays = [run_headless(plan["profile"], seed=plan["seed"],
                                 duration_s=plan["duration_s"], record=out,
-                                recorded=plan["recorded"])]
+                                recorded=plan["recorded"], overwrite=args.overwrite)]
         originals = [plan["original"]]
     trials = []
     for i in range(max(len(originals), len(replays))):
@@ -397,7 +404,8 @@ def run(args: argparse.Namespace) -> int:
                "overrides": list(args.set), "seed": plan["seed"], "roles": plan["roles"],
                "console_session": bool(plan["commands"]), "trials": trials,
                "original": last["original"], "replay": last["replay"],
-               "recording": str(out), "same": all(t["same"] for t in trials) and bool(trials),
+               "recording": str(out), "damage": damage,
+               "same": all(t["same"] for t in trials) and bool(trials),
                "differences": last["differences"]}
     if args.json:
         print(json.dumps(payload))

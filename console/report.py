@@ -15,9 +15,12 @@ Fig. 16), with matplotlib (the ``plot`` extra).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import json
 import math
+import os
+import stat
 import sys
 import tomllib
 from pathlib import Path
@@ -327,8 +330,17 @@ def run(args: argparse.Namespace) -> int:
     """Report on the files; exit 0 when every file could be read at least in part.
 
     Returns 1 when a file was unreadable (missing, not MCAP); damage alone is reported,
-    not an error.
+    not an error; 2 (one line, nothing read) when a path names no regular file (a FIFO,
+    a directory, a device: reading one could wait for ever).
     """
+    for p in args.files:
+        with contextlib.suppress(OSError):  # (missing, a link loop: reported as unreadable)
+            mode = os.stat(p).st_mode
+            if not stat.S_ISREG(mode):
+                kind = ("a directory" if stat.S_ISDIR(mode) else "a FIFO"
+                        if stat.S_ISFIFO(mode) else "not a file")
+                print(f"teleop report: {p}: not a regular file ({kind})", file=sys.stderr)
+                return 2
     files = [analyse(p) for p in args.files]
     rows = scoreboard(files)
     figures: list[str] = []

@@ -70,6 +70,7 @@ def run_trial(spec: TrialSpec) -> dict[str, Any]:
         profile = load_profile(spec.profile, overrides=list(spec.overrides),
                                plugins_dir=spec.plugins_dir)
         tmp = Path(spec.path).with_suffix(".partial.mcap")
+        tmp.unlink(missing_ok=True)  # this study's own leftover of a killed run (or a link)
         result = run_headless(profile, seed=spec.seed, task=spec.task, record=tmp,
                               plugins_dir=spec.plugins_dir)
         tmp.replace(spec.path)  # complete recordings only ever carry the final name

@@ -164,8 +164,7 @@ class TeleopApp(App[int]):
             return None
         path = default_recording_path(self.profile) if self.record is True else Path(
             str(self.record))
-        path.parent.mkdir(parents=True, exist_ok=True)
-        return path
+        return path  # the recorder makes missing folders in the recordings dir only
 
     @work(thread=True, exclusive=True, group="engine", exit_on_error=False)
     def start_engine(self) -> None:

@@ -513,6 +513,29 @@ class Recorder:
         self._due = now + BATCH_S
         self._set_room()
 
+    def sync(self, timeout_s: float = 60.0) -> str:
+        """Wait until every message handed over so far is in a finished chunk on disk, or
+        the writer failed; returns ``error`` ("" when all is written).
+
+        For the end of a simulated-time trial, where waiting misses no deadline: the
+        writer works behind the log calls, so a full disk may otherwise be known only at
+        ``close``, after the trial's result.
+        """
+        if self._closing or self.error:
+            return self.error
+        self._hand_over()
+        target = self._queued
+        self._control(("F",))
+        deadline = time.monotonic() + timeout_s
+        while not self.error and int(self._status.get("written", 0)) < target:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                self._set_error(f"the recording writer did not write {self.path} within "
+                                f"{timeout_s:g} s")
+                break
+            self._read_status(left, first=True)
+        return self.error
+
     def close(self, complete: bool = True, reason: str = "") -> None:
         """Finish the file: ``teleop.end`` record (``complete``), summary, footer; wait.
 

@@ -486,13 +486,16 @@ def _writer_main() -> int:  # pragma: no cover - runs in the writer process (tes
                     pending += 1
             elif item is not None and item[0] == "E":
                 end = item
+            sync = item is not None and item[0] == "F"  # Recorder.sync: finish the chunk
             now = time.monotonic()
-            if end is not None or frames.eof or now - last >= chunk_s:
+            if end is not None or frames.eof or sync or now - last >= chunk_s:
                 if pending:
                     w.flush()
                     written += pending
                     pending = 0
                     status(bytes=stream.tell(), written=written)
+                elif sync:
+                    status(written=written)
                 last = now
             if end is not None or (frames.eof and item is None):
                 break
