@@ -381,16 +381,17 @@ def run(args: argparse.Namespace) -> int:
                                                                 args.set)
     if os.path.realpath(out) == os.path.realpath(args.file):  # (a link loop: no error)
         raise ConsoleError("--record must not overwrite the recording being replayed")
+    overwrite = bool(getattr(args, "overwrite", False))
     damage = list(plan["recording"].damage)
     for line in damage:  # what the replay lacks (a lost chunk: its inputs), said up front
         print(f"warning: {args.file}: {line}", file=sys.stderr)
     if plan["commands"]:  # a console session: its ticks and operator commands
-        replays = replay_session(plan, out, overwrite=args.overwrite)
+        replays = replay_session(plan, out, overwrite=overwrite)
         originals = plan["originals"]
     else:
         replays = [run_headless(plan["profile"], seed=plan["seed"],
                                 duration_s=plan["duration_s"], record=out,
-                                recorded=plan["recorded"], overwrite=args.overwrite)]
+                                recorded=plan["recorded"], overwrite=overwrite)]
         originals = [plan["original"]]
     trials = []
     for i in range(max(len(originals), len(replays))):

@@ -316,3 +316,14 @@ def test_replay_of_a_file_missing_a_chunk_warns(tmp_path: Path, capsys) -> None:
     err = capsys.readouterr().err
     assert (f"warning: {tmp_path / 'cut.mcap'}: a chunk the summary lists is missing "
             f"(log time {a / 1e9:.3f}-{b / 1e9:.3f} s): its messages are lost") in err, err
+
+
+def test_the_writer_process_loads_neither_numpy_nor_the_recorder() -> None:
+    """``python -m console.recording.writer`` starts light (≈0.1 s): the package's names
+    resolve on use, the writer's imports are the standard library, orjson and mcap."""
+    code = ("import sys, console.recording.writer; "
+            "print(sorted(m for m in ('numpy', 'console.types', 'console.recording.pack', "
+            "'console.recording.recorder', 'console.recording.reader') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60, env=ENV)
+    assert out.returncode == 0 and out.stdout.strip() == "[]", out

@@ -22,10 +22,9 @@ import importlib
 _EXPORTS = {
     "console.recording.schema": ("CHANNELS", "CHANNELS_RECORD", "CRC_KEY", "END_RECORD",
                                  "FORMAT", "INPUT_TOPICS", "SESSION_RECORD"),
-    "console.recording.pack": ("_pack", "_pack_sample"),
+    "console.recording.pack": ("_pack", "_pack_sample", "session_metadata"),
     "console.recording.recorder": ("BATCH_MESSAGES", "BATCH_S", "CHECK_NS", "STATUS_S",
-                                   "Recorder", "attachments_problem", "create_file",
-                                   "session_metadata"),
+                                   "Recorder", "attachments_problem", "create_file"),
     "console.recording.writer": ("TickStream", "_sample_json", "encode_message",
                                  "tick_messages"),
     "console.recording.reader": ("MAGIC", "Message", "Recording", "open_reader",

@@ -5,6 +5,7 @@ JSON (``console.recording.writer``)."""
 from __future__ import annotations
 
 import enum
+import json
 import pickle
 from collections.abc import Mapping
 from itertools import chain
@@ -12,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from console.recording.schema import _TICK_FIELDS
+from console.recording.schema import _TICK_FIELDS, FORMAT, _sha256, _with_crc
+from console.recording.writer import _tojson
 from console.types import Sample
 
 _ND = np.ndarray
@@ -135,3 +137,19 @@ def _pack_sample(s: Sample) -> tuple:
 # ---------------------------------------------------------------------------------------
 # Recorder (console process)
 # ---------------------------------------------------------------------------------------
+
+
+def session_metadata(metadata: Mapping[str, Any]) -> dict[str, str]:
+    """The ``teleop.session`` record: strings only (non-strings as JSON), with checksums.
+
+    Fills in ``format``, ``console_version`` and, when ``profile`` (the profile text) is
+    given, ``profile_sha256``.
+    """
+    from console import __version__
+
+    out: dict[str, str] = {"format": FORMAT, "console_version": __version__}
+    for k, v in metadata.items():
+        out[str(k)] = v if isinstance(v, str) else json.dumps(_tojson(_pack(v)), sort_keys=True)
+    if "profile" in out and "profile_sha256" not in metadata:
+        out["profile_sha256"] = _sha256(out["profile"])
+    return _with_crc(out)

@@ -54,6 +54,7 @@ from console.recording.pack import (
     _pack_sample,
     _packed_ticks,
     _tick_messages,
+    session_metadata,
 )
 from console.recording.schema import (
     _CODE,
@@ -64,12 +65,8 @@ from console.recording.schema import (
     _TICK_FIELDS,
     _TOPIC_IDS,
     CHANNELS,
-    FORMAT,
     INPUT_TOPICS,
-    _sha256,
-    _with_crc,
 )
-from console.recording.writer import _tojson
 from console.types import Command, RobotState, Sample
 
 _monotonic = time.monotonic
@@ -86,22 +83,6 @@ and whenever ``_admit`` runs (at least every ``BATCH_MESSAGES``, and at every ca
 while the queue is full)."""
 STATUS_S = 0.2
 """The writer's status (bytes and messages written, an error) is read this often (s)."""
-
-
-def session_metadata(metadata: Mapping[str, Any]) -> dict[str, str]:
-    """The ``teleop.session`` record: strings only (non-strings as JSON), with checksums.
-
-    Fills in ``format``, ``console_version`` and, when ``profile`` (the profile text) is
-    given, ``profile_sha256``.
-    """
-    from console import __version__
-
-    out: dict[str, str] = {"format": FORMAT, "console_version": __version__}
-    for k, v in metadata.items():
-        out[str(k)] = v if isinstance(v, str) else json.dumps(_tojson(_pack(v)), sort_keys=True)
-    if "profile" in out and "profile_sha256" not in metadata:
-        out["profile_sha256"] = _sha256(out["profile"])
-    return _with_crc(out)
 
 
 def attachments_problem(found: Any) -> str:
