@@ -44,6 +44,8 @@ MAGIC = b"\x89MCAP0\r\n"
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
 _OP_CHUNK, _OP_ATTACHMENT, _OP_METADATA, _OP_DATA_END = 0x06, 0x09, 0x0C, 0x0F
 _OP_CHUNK_INDEX, _OP_STATISTICS = 0x08, 0x0B
+_PARSED = frozenset({_OP_FOOTER, _OP_CHUNK, _OP_ATTACHMENT, _OP_METADATA, _OP_DATA_END,
+                     _OP_CHUNK_INDEX, _OP_STATISTICS})
 _KNOWN_OPS = frozenset(range(0x01, 0x10))
 _U64 = struct.Struct("<Q")
 _MAX_UNCOMPRESSED = 1 << 30
@@ -388,7 +390,8 @@ def _scan(rec: Recording, src: _Bytes) -> None:  # noqa: C901 - one linear walk
             dmg.append(f"bytes {pos}-{nxt - 1}: unreadable ({nxt - pos} bytes skipped)")
             pos = nxt
             continue
-        body = src.read(pos + 9, length)
+        # (the bodies of records it does not look into, e.g. message indexes, stay unread)
+        body = src.read(pos + 9, length) if op in _PARSED else b""
         try:
             if op == _OP_HEADER:
                 any_record = True
