@@ -514,9 +514,9 @@ def test_the_status_panels_tick_p99_is_numpys_over_the_newest_1000_ticks(ticks):
 
 def _fake_cpus(tmp_path, monkeypatch, value: str = "0", cores=(0, 1)) -> dict[int, Path]:
     """A stand-in for /sys/devices/system/cpu: core -> its pm_qos_resume_latency_us."""
-    import console.engine
+    import console.engine.realtime
 
-    monkeypatch.setattr(console.engine, "CPU_SYSFS", tmp_path)
+    monkeypatch.setattr(console.engine.realtime, "CPU_SYSFS", tmp_path)
     files = {}
     for core in cores:
         f = tmp_path / f"cpu{core}" / "power" / "pm_qos_resume_latency_us"
@@ -694,7 +694,7 @@ def test_an_idle_latency_request_is_given_back_when_its_process_is_killed(tmp_pa
     f.parent.mkdir(parents=True)
     f.write_text("0\n")
     child = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
-        import pathlib, time, console.engine as e
+        import pathlib, time, console.engine.realtime as e
         e.CPU_SYSFS = pathlib.Path({str(tmp_path)!r})
         req = e.IdleLatencyRequest(1, 0)
         print(req.note, flush=True)
@@ -825,7 +825,7 @@ def test_a_task_view_that_is_not_a_task_view_is_a_plugin_fault():
 def test_snapshot_frames_never_block_the_writer_and_arrive_whole():
     import multiprocessing as mp
 
-    from console.engine import _FrameReader, _FrameWriter
+    from console.engine.transport import _FrameReader, _FrameWriter
 
     r, w = mp.Pipe(duplex=False)
     writer, reader = _FrameWriter(w), _FrameReader(r)
@@ -876,13 +876,14 @@ def test_the_loop_takes_the_core_devices_interrupt_least_the_last_on_a_tie():
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="Linux scheduling API")
-def test_loop_core_is_chosen_once_and_named_in_the_environment(monkeypatch):
+def test_loop_core_is_chosen_once_and_writes_no_environment(monkeypatch):
     monkeypatch.delenv("TELEOP_RT_CORE", raising=False)
     cores = sorted(os.sched_getaffinity(0))
     core = loop_core(cores)
-    assert core in cores and os.environ["TELEOP_RT_CORE"] == str(core)
+    assert core in cores and loop_core(cores) == core  # chosen once in this process
+    assert "TELEOP_RT_CORE" not in os.environ  # passed on explicitly, not by the environment
     monkeypatch.setenv("TELEOP_RT_CORE", str(cores[0]))
-    assert loop_core(cores) == cores[0]  # a parent's choice (or the user's) stands
+    assert loop_core(cores) == cores[0]  # the user's choice stands
     for bad in ("99", "one", "-1"):
         monkeypatch.setenv("TELEOP_RT_CORE", bad)
         with pytest.raises(EngineError, match="TELEOP_RT_CORE"):

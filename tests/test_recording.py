@@ -496,14 +496,12 @@ def test_log_never_blocks_and_overflow_is_counted(tmp_path: Path) -> None:
 @pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="Linux only")
 @pytest.mark.parametrize("loop", ["first", "last", None])
 def test_the_writer_process_keeps_off_the_loop_core(tmp_path: Path, monkeypatch, loop) -> None:
-    """A real-time loop claims the core ``TELEOP_RT_CORE`` names
-    (``console.engine.loop_core``), else the last: the writer process keeps to the others."""
+    """A real-time loop claims the core it gives the recorder (``loop_core``), else the
+    last: the writer process keeps to the others, whatever ``TELEOP_RT_CORE`` says."""
     cores = sorted(os.sched_getaffinity(0))
-    if loop is None:
-        monkeypatch.delenv("TELEOP_RT_CORE", raising=False)
-    else:
-        monkeypatch.setenv("TELEOP_RT_CORE", str(cores[0 if loop == "first" else -1]))
-    rec = Recorder(tmp_path / "a.mcap", metadata={})
+    monkeypatch.setenv("TELEOP_RT_CORE", str(cores[0]))  # read once, by the console, not here
+    given = None if loop is None else cores[0 if loop == "first" else -1]
+    rec = Recorder(tmp_path / "a.mcap", metadata={}, loop_core=given)
     try:
         got = os.sched_getaffinity(rec._proc.pid)
     finally:

@@ -208,7 +208,8 @@ def test_replay_of_a_console_session_reproduces_each_trial(tmp_path: Path, capsy
     trial with an e-stop and a recovery that the operator stops) is replayed at its recorded
     ticks with its operator's commands: every trial's result is reproduced; another scale
     changes them."""
-    from console.engine import OperatorCommand, Session, _serve
+    from console.engine import OperatorCommand, Session
+    from console.engine.transport import _serve
 
     src = tmp_path / "console.mcap"
     script = {20: OperatorCommand("keyboard", True), 30: OperatorCommand("key", "up"),

@@ -29,6 +29,7 @@ from textual.events import Key
 
 from console.app.screens import ConfirmScreen, Dashboard, ProfileErrorsScreen, ProfileListScreen
 from console.app.views import format_bytes, step_scale
+from console.engine.commands import CommandKind, OperatorCommand
 from console.errors import ConsoleError, ProfileError
 from console.profiles import DEFAULT_KEYS, Profile, list_profiles, load_profile, recordings_dir
 from console.types import LATCHING, Snapshot
@@ -119,6 +120,7 @@ class TeleopApp(App[int]):
         self.dashboard = Dashboard(id="dashboard")
         self._niced = False
         self._cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+        self._loop_core: int | None = None  # the engine loop's core, chosen at its start
         """The console's cores when it started (an engine process is spawned on them)."""
         if self.transport == "process":
             # multiprocessing's resource tracker is spawned with our stderr's descriptor;
@@ -169,20 +171,22 @@ class TeleopApp(App[int]):
     @work(thread=True, exclusive=True, group="engine", exit_on_error=False)
     def start_engine(self) -> None:
         """Start the engine off the event loop (a process takes a moment to spawn)."""
-        from console.engine import loop_core, start_engine
+        from console.engine.realtime import loop_core
+        from console.engine.transport import start_engine
 
         assert self.profile is not None
         if self._cores:  # this worker thread; the engine process inherits the console's cores
             with contextlib.suppress(OSError):
                 os.sched_setaffinity(0, self._cores)
         try:
-            if self._cores:
-                loop_core(self._cores)  # chosen now: the engine process inherits the choice
+            # chosen once among the console's cores (the user's TELEOP_RT_CORE, else the
+            # quietest) and handed to the engine
+            self._loop_core = loop_core(self._cores) if self._cores else None
             kwargs: dict[str, Any] = {}
             if self.viewer:
                 kwargs["viewer"] = True
             handle = start_engine(self.profile, transport=self.transport, seed=self.seed,
-                                  record=self.recording_path(), **kwargs)
+                                  record=self.recording_path(), core=self._loop_core, **kwargs)
         except ProfileError as exc:
             self.call_from_thread(self.show_problems, list(exc.problems))
             return
@@ -202,15 +206,15 @@ class TeleopApp(App[int]):
         # is already spawned at the normal priority on the console's cores; the UI steps
         # back, and every thread and child process of it (Textual's writer and input
         # threads, workers, multiprocessing's helpers) leaves the engine's core.
-        from console.engine import loop_core, move_tasks
+        from console.engine.realtime import move_tasks
 
         with contextlib.suppress(OSError, AttributeError):
             if not self._niced:
                 self._niced = True
                 os.nice(UI_NICENESS)
-            if len(self._cores) >= 2:  # the engine's loop takes loop_core's core
+            loop = self._loop_core
+            if len(self._cores) >= 2 and loop is not None:  # the engine's loop takes it
                 engine = getattr(getattr(handle, "process", None), "pid", None)
-                loop = loop_core(self._cores)
                 move_tasks({c for c in self._cores if c != loop}, spare={engine} if engine else ())
 
     def show_problems(self, problems: list[str]) -> None:
@@ -257,10 +261,9 @@ class TeleopApp(App[int]):
 
     # -------------------------------------------------------------- commands
 
-    def send(self, kind: str, value: Any = None) -> bool:
-        """Send an operator command; False (and a notice) when no engine runs."""
-        from console.engine import OperatorCommand
-
+    def send(self, kind: CommandKind | str, value: Any = None) -> bool:
+        """Send an operator command (a ``CommandKind`` or its name); False (and a notice)
+        when no engine runs."""
         if self.handle is None or self.engine_state != "running":
             self.notify(f"no engine running: {kind} not sent", severity="error")
             return False
@@ -275,7 +278,7 @@ class TeleopApp(App[int]):
 
     def action_estop(self) -> None:
         """E-stop: the governor latches ESTOP in its next tick."""
-        self.send("estop")
+        self.send(CommandKind.ESTOP)
 
     def action_recover(self) -> None:
         """Ask, then clear the latches (the robot stays still until new operator motion)."""
@@ -286,22 +289,22 @@ class TeleopApp(App[int]):
 
         def answered(yes: bool | None) -> None:
             if yes:
-                self.send("recover")
+                self.send(CommandKind.RECOVER)
 
         self.push_screen(ConfirmScreen(question, yes="Recover", no="Cancel"), answered)
 
     def action_trial(self) -> None:
         """Start a trial, or stop the running one."""
-        self.send("trial")
+        self.send(CommandKind.TRIAL)
 
     def action_clutch(self) -> None:
         """Toggle CLUTCH (robot still; origins renewed on release)."""
-        self.send("clutch")
+        self.send(CommandKind.CLUTCH)
 
     def action_keyboard(self) -> None:
         """Toggle keyboard driving (the ``keyboard`` source); unbound keys then drive."""
         on = not (self.last.keyboard if self.last else False)
-        self.send("keyboard", on)
+        self.send(CommandKind.KEYBOARD, on)
 
     def action_scale(self, name: str, direction: int) -> None:
         """Step scale ``name`` one notch (``views.step_scale``) and send the new value."""
@@ -309,7 +312,7 @@ class TeleopApp(App[int]):
         if name not in scales:
             self.notify(f"this profile's mapper has no scale {name!r}", severity="warning")
             return
-        self.send("set_scale", (name, step_scale(name, scales[name], int(direction))))
+        self.send(CommandKind.SET_SCALE, (name, step_scale(name, scales[name], int(direction))))
 
     def action_switch_profile(self) -> None:
         """List the profiles; switching is allowed only between trials (the robot idles).
@@ -393,7 +396,7 @@ class TeleopApp(App[int]):
             return
         if event.key in self.screen.active_bindings:
             return
-        self.send("key", event.key)
+        self.send(CommandKind.KEY, event.key)
         event.stop()
 
 

@@ -116,6 +116,8 @@ class Recorder:
             (default): only while the log clock runs at least twice as fast as the wall
             clock since the first message, i.e. in a simulated-time run, where waiting
             misses no deadline and dropping would lose replay inputs.
+        loop_core: the CPU core a real-time loop takes; the writer process keeps off it
+            (None: off the last core).
         overwrite: replace an existing regular file (never a symbolic link).
 
     Raises:
@@ -126,7 +128,8 @@ class Recorder:
     def __init__(self, path: str | os.PathLike, *, metadata: Mapping[str, Any],
                  attachments: Mapping[str, tuple[str, bytes]] | None = None,
                  chunk_seconds: float = 0.5, max_queue: int = 20000,
-                 backpressure: bool | None = None, overwrite: bool = False) -> None:
+                 backpressure: bool | None = None, overwrite: bool = False,
+                 loop_core: int | None = None) -> None:
         # what the log calls touch every time comes first: adjacent in the instance's values.
         # At most 29 attributes: beyond, CPython 3.11 keeps them in a dict, and every
         # attribute access in the log calls goes through it (a test holds the count).
@@ -156,6 +159,7 @@ class Recorder:
             "path": str(self.path), "chunk_seconds": float(chunk_seconds),
             "session": session_metadata(metadata), "attachments": atts,
             "channels": {t: [_TOPIC_IDS[t], CHANNELS[t][0]] for t in CHANNELS},
+            "loop_core": loop_core,
         }
         fd = setup["fd"] = create_file(self.path, overwrite)
         env = dict(os.environ)

@@ -424,15 +424,6 @@ def _writer_main() -> int:  # pragma: no cover - runs in the writer process (tes
     # on a busy machine (bench/recording.py measured ≈1.7 ms -> ≈0.35 ms per hand-over).
     with contextlib.suppress(OSError, AttributeError):
         os.nice(10)
-    # ... and off the core a real-time loop claims (console.engine.loop_core, which names it
-    # in TELEOP_RT_CORE before a real-time session starts this process; else the last):
-    # allowed there, the kernel's fair server would run this process on the loop's core
-    # for milliseconds at a time, ahead of the SCHED_FIFO tick
-    with contextlib.suppress(OSError, AttributeError, ValueError):
-        cores = sorted(os.sched_getaffinity(0))
-        loop = int(os.environ.get("TELEOP_RT_CORE") or cores[-1])
-        if len(cores) >= 2:
-            os.sched_setaffinity(0, [c for c in cores if c != loop])
     for sig in ("SIGINT", "SIGHUP", "SIGXFSZ"):
         if hasattr(signal, sig):
             signal.signal(getattr(signal, sig), signal.SIG_IGN)
@@ -452,6 +443,14 @@ def _writer_main() -> int:  # pragma: no cover - runs in the writer process (tes
         status(error="recording writer: no set-up received")
         return 2
     cfg = setup[1]
+    # ... and off the core a real-time loop claims (the set-up's loop_core, else the last):
+    # allowed there, the kernel's fair server would run this process on the loop's core
+    # for milliseconds at a time, ahead of the SCHED_FIFO tick
+    with contextlib.suppress(OSError, AttributeError, ValueError):
+        cores = sorted(os.sched_getaffinity(0))
+        loop = cores[-1] if cfg.get("loop_core") is None else int(cfg["loop_core"])
+        if len(cores) >= 2:
+            os.sched_setaffinity(0, [c for c in cores if c != loop])
     path, chunk_s = cfg["path"], cfg["chunk_seconds"]
     written = pending = 0
     stream = None

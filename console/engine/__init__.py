@@ -1,0 +1,28 @@
+"""The engine (DESIGN.md §3): the fixed-rate loop and the transports that run it.
+
+- ``session``: ``Session`` (the loop and its stages), ``run_headless``;
+- ``commands``: ``OperatorCommand`` and its ``CommandKind``;
+- ``realtime``: the loop's core (``loop_core``), ``SCHED_FIFO``, PM QoS;
+- ``transport``: ``EngineHandle``, ``InlineEngine``, ``ProcessEngine``, ``start_engine``;
+- ``process``: the engine's own process (``python -m console.engine.process``).
+"""
+
+from console.engine.commands import CommandKind, OperatorCommand
+from console.engine.outputs import RING
+from console.engine.realtime import (
+    RT_CORE_ENV,
+    IdleLatencyRequest,
+    device_interrupts,
+    loop_core,
+    move_tasks,
+    quietest_core,
+)
+from console.engine.session import MISS_RING, SHARED_HANG_FLOOR_S, STAGES, Session, run_headless
+from console.engine.transport import EngineHandle, InlineEngine, ProcessEngine, start_engine
+
+__all__ = [
+    "MISS_RING", "RING", "RT_CORE_ENV", "SHARED_HANG_FLOOR_S", "STAGES",
+    "CommandKind", "EngineHandle", "IdleLatencyRequest", "InlineEngine", "OperatorCommand",
+    "ProcessEngine", "Session", "device_interrupts", "loop_core", "move_tasks",
+    "quietest_core", "run_headless", "start_engine",
+]

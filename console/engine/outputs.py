@@ -1,0 +1,173 @@
+"""What a session tells the outside: the UI's snapshot, the run's report, the recording.
+
+``Outputs`` is ``Session``'s part that reads its state into a ``Snapshot`` (the UI), the
+``teleop run --json`` report, and the recording's metadata and attachments.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from console.errors import EngineError
+from console.types import Snapshot
+
+RING = 1 << 17
+"""Tick durations kept for the percentiles (≈ 4.4 min at 500 Hz)."""
+
+
+class Outputs:
+    """The session's snapshot, report and recording (a part of ``Session``)."""
+
+    # the Session's state these read
+    profile: Any
+    registry: Any
+    seed: int
+    period_s: float
+    realtime: bool
+    ticks: int
+    now_ns: int
+    tick_ns: np.ndarray
+    _p99_at: int
+    _p99_us: float
+    overwrite: bool
+    governor: Any
+    safety: Any
+    _call: Any  # Session._call
+    _loop_core: Any  # Session._loop_core
+
+    def tick_percentiles(self, recent: int | None = None) -> tuple[float, float]:
+        """(p50, p99) tick cost in µs over the kept ticks, or the ``recent`` newest."""
+        ticks = self._recent_ticks(RING if recent is None else recent)
+        if not len(ticks):
+            return 0.0, 0.0
+        p50, p99 = np.percentile(ticks, [50, 99])
+        return float(p50) / 1e3, float(p99) / 1e3
+
+    def _recent_ticks(self, recent: int) -> np.ndarray:
+        """The ``recent`` newest tick durations (ns; fewer before that many ticks)."""
+        n, end = min(self.ticks, recent, RING), self.ticks % RING
+        return self.tick_ns[end - n:end] if end >= n else np.concatenate(
+            (self.tick_ns[end - n:], self.tick_ns[:end]))
+
+    def _recent_p99(self) -> float:
+        """The status panel's tick p99 (µs) over the last 1000 ticks, recomputed twice a
+        second. ``np.percentile``'s value from one ``np.partition``: in the loop, with its
+        caches cold, ``np.percentile`` itself took 0.26-0.66 ms (a 2 ms period)."""
+        if self.ticks - self._p99_at >= 250 or self._p99_at == 0:
+            self._p99_at = self.ticks
+            ticks = self._recent_ticks(1000)
+            if len(ticks):
+                pos = 0.99 * (len(ticks) - 1)
+                i, j = int(pos), min(int(pos) + 1, len(ticks) - 1)
+                lo, hi = np.partition(ticks, (i, j))[[i, j]]
+                self._p99_us = float(lo + (pos - i) * (hi - lo)) / 1e3
+        return self._p99_us
+
+    def snapshot(self) -> Snapshot:
+        """The immutable view the UI draws."""
+        st = self.state
+        assert st is not None
+        view = self._call("task.view", self.task.view, st)
+        health = tuple(self._call(f"input {r}", s.health, self.now_ns)
+                       for r, s in self.sources.items())
+        cmd_target = None
+        for sample in self.latest.values():
+            if "target" in sample.values:
+                cmd_target = tuple(float(x) for x in np.asarray(sample.values["target"])[:3])
+        gesture = next((s.gesture for s in self.latest.values() if s.gesture is not None), None)
+        return Snapshot(
+            t_ns=self.now_ns, mode=self.fsm.mode.value, safety=self.safety, gesture=gesture,
+            scales=tuple(self.mapper.scales().items()),
+            force=tuple(float(x) for x in st.force), torque=tuple(float(x) for x in st.torque),
+            vibration_hz=self.vibration, eef=tuple(float(x) for x in st.position),
+            target=cmd_target,
+            objects=tuple((k, tuple(float(x) for x in v[:3])) for k, v in
+                          (view.objects.items() if view else ())),
+            goals=tuple((k, tuple(float(x) for x in v[:4])) for k, v in
+                        (view.goals.items() if view else ())),
+            sources=tuple(h for h in health if h is not None),
+            tick_p99_us=self._recent_p99(), deadline_misses=self.deadline_misses,
+            recent_misses=tuple(self.misses),
+            ticks=self.ticks, trial=self.trial, trial_running=self.trial_running,
+            results=tuple(self.results), events=tuple(self.events),
+            recording=str(self.record_path or ""),
+            recording_bytes=int(getattr(self.recorder, "bytes_written", 0) or 0),
+            profile=self.profile.name, keyboard=self.keyboard, workspace=self._workspace,
+            f_threshold_n=self.profile.safety.f_threshold_n, f_max_n=self.profile.safety.f_max_n)
+
+    def report(self, wall_s: float) -> dict[str, Any]:
+        """The ``teleop run --json`` object."""
+        result = self.results[-1][1] if self.results else self.task.result()
+        p50, p99 = self.tick_percentiles()
+        sim_s = self.ticks * self.period_s
+        out: dict[str, Any] = {
+            "profile": self.profile.name, "task": self.profile.task.plugin, "seed": self.seed,
+            "scale": self.mapper.scale_label(), "ticks": self.ticks, "sim_time_s": sim_s,
+            "wall_time_s": wall_s, "realtime_factor": sim_s / wall_s if wall_s > 0 else None,
+            "deadline_misses": self.deadline_misses if self.realtime else None,
+            "tick_p50_us": p50, "tick_p99_us": p99,
+            "safety_events": dict(sorted(self.safety_events.items())),
+            "latched": sorted(c.name for c in {*self.safety.latched, *(
+                self.governor.latched if self.governor is not None else ())}),
+        }
+        out.update(result.to_dict())
+        if self.record_path is not None:
+            out["recording"] = str(self.record_path)
+            out["recording_dropped"] = int(getattr(self.recorder, "dropped", 0) or 0)
+            out["recording_error"] = str(getattr(self.recorder, "error", "") or "")
+        return out
+
+    # ------------------------------------------------------------------ recording
+
+    def _open_recording(self) -> None:
+        from console import __version__
+        from console.recording import Recorder
+
+        versions = {"teleop-console": __version__}
+        for info in self.registry.infos():
+            mod = info.cls.__module__.split(".")[0]
+            versions.setdefault(mod, getattr(__import__(mod), "__version__", __version__))
+        meta = {"profile_name": self.profile.name, "profile_text": self.profile.text,
+                "task": self.profile.task.plugin, "mapper": self.profile.mapper.plugin,
+                "operator": str(self.profile.operator.get("name", "")),
+                "inputs": ",".join(f"{r}={s.plugin}" for r, s in self.profile.inputs.items()),
+                "profile_sha256": self.profile.sha256, "seed": str(self.seed),
+                "versions": versions, "period_s": str(self.period_s),
+                "effective_profile": self.profile.effective()}  # replays --set/--task runs
+        attachments = {}
+        for plugin in [*self.sources.values(), self.mapper, self.backend, self.task,
+                       *self.sinks.values()]:
+            attachments.update(_attachments_of(plugin))
+        meta["attachment_sha256"] = {name: hashlib.sha256(data).hexdigest()
+                                     for name, (_, data) in sorted(attachments.items())}
+        self.recorder = Recorder(self.record_path, metadata=meta, attachments=attachments,
+                                 overwrite=self.overwrite,
+                                 loop_core=self._loop_core() if self.realtime else None)
+
+    def _log_event(self, kind: str, data: dict) -> None:
+        if self.recorder is not None:
+            self.recorder.log("/trial/events", self.now_ns, {"event": kind, **data})
+
+
+def _attachments_of(plugin: Any) -> Mapping[str, tuple[str, bytes]]:
+    """``plugin.attachments()``, checked.
+
+    Raises:
+        EngineError: it raised, or returned something else than attachments; the message
+            names the plugin.
+    """
+    from console.recording import attachments_problem
+
+    who = f"plugin {type(plugin).name or type(plugin).__name__}"
+    try:
+        found = plugin.attachments()
+    except Exception as exc:
+        raise EngineError(f"{who}: attachments() raised {type(exc).__name__}: {exc}") from exc
+    problem = attachments_problem(found)
+    if problem:
+        raise EngineError(f"{who}: attachments(): {problem}")
+    return found

@@ -1,0 +1,700 @@
+"""The fixed-rate control loop (DESIGN.md §3).
+
+``Session`` builds the plugins a profile names and runs ticks: read the newest sample of
+each source (never blocking), update the mode FSM, map, govern, send, step, read the
+state, score the task, feed back, record. Headless runs use simulated time
+(``now = tick · period``) and are deterministic for a seed; real-time runs pace the loop
+on absolute deadlines of ``time.monotonic_ns``. Between ticks the session applies the
+operator's commands (``apply``, a table by ``CommandKind``).
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import gc
+import math
+import os
+import time
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+try:  # the thread's CPU time and context switches (Linux): hangs told from stalls
+    from resource import RUSAGE_THREAD, getrusage
+except ImportError:  # pragma: no cover - not Linux
+    RUSAGE_THREAD = None
+
+from console.engine.commands import CommandKind, OperatorCommand
+from console.engine.outputs import RING, Outputs
+from console.engine.realtime import IdleLatencyRequest, claim_core, claim_fifo, loop_core
+from console.errors import ConsoleError, EngineError
+from console.interfaces import InputSource, Mapper, PluginContext, Task
+from console.modes import ModeMachine
+from console.profiles import PluginSpec, Profile, user_dir
+from console.safety import Governor
+from console.types import (
+    Command,
+    DeadlineMiss,
+    ModeEvent,
+    RobotState,
+    SafetyStatus,
+    Sample,
+    Status,
+    TaskView,
+    TrialResult,
+)
+
+_clock = time.perf_counter  # the plugin-call timer (s), bound once: the tick times 8 calls
+
+MISS_RING = 64
+"""Missed deadlines kept with their timing (``Session.misses``, ``Snapshot.recent_misses``)."""
+SHARED_HANG_FLOOR_S = 0.25
+"""Engines sharing their process (headless, inline) call a plugin hung only past this:
+there the GIL and the host delay calls by more than a real-time deadline."""
+STAGES = ("inputs", "fsm", "mapper", "governor", "backend", "task", "record")
+"""The tick's stages, in order (``Session.stage_ns``)."""
+
+
+def _valid_command(cmd: Any) -> bool:
+    """A ``Command`` with a finite (6,) array twist and a finite or absent gripper."""
+    if not (isinstance(cmd, Command) and isinstance(cmd.twist, np.ndarray)
+            and cmd.twist.shape == (6,)):
+        return False
+    try:
+        return math.isfinite(sum(cmd.twist.tolist())) and (
+            cmd.gripper is None or math.isfinite(float(cmd.gripper)))
+    except (TypeError, ValueError):
+        return False
+
+
+class Session(Outputs):
+    """One profile's plugins wired into the loop.
+
+    Args:
+        profile: the validated profile.
+        seed: session seed (None = the profile's ``engine.seed``).
+        record: MCAP path to record into (None = no recording).
+        realtime: pace on the wall clock (live sources need it).
+        stage_timing: accumulate per-stage costs (``stage_ns``) for benchmarks.
+        own_process: the engine has its process to itself (the process transport): plugin
+            hangs are judged by ``safety.plugin_timeout_s`` alone.
+        recorded: in a replay, the recording's attachments (name -> bytes), handed to the
+            plugins as ``context.recorded``.
+        core: the CPU core a real-time loop takes (None: ``loop_core``'s choice); the
+            recording's writer keeps off it.
+    """
+
+    def __init__(self, profile: Profile, *, seed: int | None = None,
+                 record: str | Path | None = None, realtime: bool = False,
+                 stage_timing: bool = False, plugins_dir: str | Path | None = None,
+                 own_process: bool = False, recorded: Mapping[str, bytes] | None = None,
+                 core: int | None = None, overwrite: bool = False) -> None:
+        from console.plugins import registry
+
+        self.profile = profile
+        self.registry = registry(plugins_dir)
+        self.seed = int(profile.engine["seed"] if seed is None else seed)
+        self.period_s = float(profile.engine["period_s"])
+        self.period_ns = int(round(self.period_s * 1e9))
+        self.realtime = realtime
+        self.hang_s = profile.safety.plugin_timeout_s if own_process else max(
+            profile.safety.plugin_timeout_s, SHARED_HANG_FLOOR_S)
+        effective = profile.effective()
+        base = PluginContext(seed=self.seed, period_s=self.period_s, user_dir=user_dir(),
+                             profile_name=profile.name, profile=effective,
+                             profile_path=profile.path, recorded=recorded)
+        make = lambda kind, spec, role: self.registry.get(kind, spec.plugin)(  # noqa: E731
+            spec.options, replace(base, role=role))
+        self.sources: dict[str, InputSource] = {
+            role: make("input", spec, role) for role, spec in profile.inputs.items()}
+        self.mapper: Mapper = make("mapper", profile.mapper, "mapper")
+        self.backend = make("backend", profile.backend, "backend")
+        self.task: Task = make("task", profile.task, "task")
+        self.sinks = {role: make("feedback", spec, role) for role, spec in profile.feedback.items()}
+        # who each input is in fault messages (built once: the tick names them every time)
+        self._input_names = {role: f"input {role}" for role in (*self.sources, "keyboard")}
+        self._make = make
+        self.fsm = ModeMachine()
+        self.governor: Governor | None = None
+        self.state: RobotState | None = None
+        self.safety = SafetyStatus()
+        self.latest: dict[str, Sample] = {}
+        self.vibration = (0.0, 0.0, 0.0)
+        self.keyboard = False
+        self._kb: tuple[InputSource, Mapper] | None = None
+        self.ticks = 0
+        self.now_ns = 0
+        self.trial = 0
+        self.trial_running = False
+        self.results: list[tuple[str, TrialResult]] = []
+        self.events: collections.deque[str] = collections.deque(maxlen=12)
+        self.safety_events: collections.Counter[str] = collections.Counter()
+        self.tick_ns = np.zeros(RING, dtype=np.int64)
+        self.deadline_misses = 0
+        self.misses: collections.deque[DeadlineMiss] = collections.deque(maxlen=MISS_RING)
+        self.stalls = 0
+        """Plugin calls past ``hang_s`` that were the machine's, not the plugin's."""
+        self._tick_usage: Any = None  # the loop thread's rusage at this tick's start
+        self._stall_run = 0  # stalls in the events' last line
+        self.stage_ns: dict[str, int] | None = None
+        if stage_timing:
+            self.stage_ns = dict.fromkeys(STAGES, 0)
+            for name, attr in zip(STAGES, ("_inputs", "_fsm", "_map", "_govern", "_robot",
+                                           "_feed", "_record"), strict=True):
+                setattr(self, attr, self._timed(name, getattr(self, attr)))
+        self._stale = True
+        self._gripper_out = 0.0
+        self._p99_at = 0
+        self._p99_us = 0.0
+        self._active_prev: frozenset[Status] = frozenset()
+        self.task_done = False
+        self.record_path = Path(record) if record else None
+        self.overwrite = overwrite  # the recording may replace an existing file
+        self.recorder: Any = None
+        self._opened = False
+        self._homed_at = -1  # self.ticks when the task was last reset and the robot homed
+        self._idle_request: IdleLatencyRequest | None = None
+        self.core = core
+        """The real-time loop's core (None: ``loop_core``'s, once it is needed)."""
+        self._handlers: dict[str, Callable[[Any], None]] = {  # CommandKind -> handler
+            CommandKind.ESTOP: self._estop, CommandKind.RECOVER: self._recover,
+            CommandKind.TRIAL: self._toggle_trial, CommandKind.SET_SCALE: self._set_scale,
+            CommandKind.CLUTCH: self._clutch, CommandKind.MODE_EVENT: self._mode_event,
+            CommandKind.KEYBOARD: self._keyboard, CommandKind.KEY: self._key}
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def open(self) -> None:
+        """Open every plugin and the recording; home the robot."""
+        if self._opened:
+            return
+        self._opened = True
+        self.backend.open()
+        limits = self.backend.limits()
+        self.governor = Governor(self.profile.safety, limits, self.backend.jacobian)
+        self._workspace = None if limits.workspace_min.size != 3 else (
+            tuple(float(x) for x in limits.workspace_min),
+            tuple(float(x) for x in limits.workspace_max))
+        for src in self.sources.values():
+            src.open()
+        for sink in self.sinks.values():
+            sink.open()
+        if self.record_path is not None:
+            self._open_recording()
+        self.state = self.backend.home(self.task.reset(self._trial_rng()))
+        self._homed_at = self.ticks
+        self.mapper.reset(self.state)
+        self._hook("session_started", session=self)
+
+    def close(self) -> None:
+        """Stop the robot, close plugins, finish the recording, give the loop's core its
+        idle states back (idempotent)."""
+        if self._idle_request is not None:
+            self._idle_request.release()
+            self._idle_request = None
+        if not self._opened:
+            return
+        self._opened = False
+        if self.trial_running:
+            self.stop_trial()
+        for plugin in [*self.sources.values(), *self.sinks.values(), self.backend,
+                       *(self._kb or ())[:1]]:
+            try:
+                plugin.close()
+            except Exception as exc:  # closing must finish the others and the recording
+                self.events.append(f"close {plugin.name}: {exc}")
+        if self.recorder is not None:
+            self.recorder.close(complete=True)
+        self._hook("session_finished", session=self, results=[r for _, r in self.results])
+
+    def _hook(self, name: str, **kwargs: Any) -> None:
+        pm = self.registry.pm
+        if pm is not None:
+            getattr(pm.hook, name)(**kwargs)
+
+    def _trial_rng(self) -> np.random.Generator:
+        return np.random.default_rng([self.seed, self.trial])
+
+    def start_trial(self) -> None:
+        """Reset the task (seeded by the session's seed and the trial's number), home the
+        robot, re-anchor, and start scoring. The first trial skips the reset only when
+        nothing has ticked since ``open`` set the same scene: a console's operator drives
+        the arm (and may move the object) before pressing ``t``."""
+        if self.trial_running:
+            return
+        assert self.governor is not None
+        if self.trial > 0 or self.ticks != self._homed_at:
+            self.state = self.backend.home(self.task.reset(self._trial_rng()))
+            self._homed_at = self.ticks
+        self.trial += 1
+        self.fsm.reset()
+        self.governor.reset_motion()
+        assert self.state is not None
+        self.mapper.reset(self.state)
+        self.trial_running = True
+        self.task_done = False
+        self._log_event("trial_start", {"trial": self.trial})
+
+    def stop_trial(self) -> TrialResult:
+        """End the running trial and keep its result."""
+        result = self.task.result()
+        if self.trial_running:
+            self.trial_running = False
+            rec = self.recorder
+            if rec is not None and not self.realtime and rec.sync():  # no deadline here
+                self._fault(f"recording failed: {rec.error}")  # as a real-time tick would
+            if rec is not None and rec.error and result.success:
+                result = dataclasses.replace(result, success=False)  # not a clean trial
+            self.results.append((self.mapper.scale_label(), result))
+            self._log_event("trial_stop", {"trial": self.trial})
+            if self.recorder is not None:
+                self.recorder.log("/trial/result", self.now_ns,
+                                  {"trial": self.trial, "scale": self.mapper.scale_label(),
+                                   **result.to_dict()})
+        return result
+
+    # ------------------------------------------------------------------ the tick
+
+    def _call(self, who: str, fn: Callable, *args: Any, fallback: Any = None) -> Any:
+        """Run a plugin method; an exception or a hang latches PLUGIN_FAULT."""
+        t0 = _clock()
+        try:
+            out = fn(*args)
+        except Exception as exc:
+            self._fault(f"{who} raised {type(exc).__name__}: {exc}")
+            return fallback
+        elapsed = _clock() - t0
+        if elapsed > self.hang_s:
+            self._overran(who, elapsed)
+        return out
+
+    def _overran(self, who: str, elapsed: float) -> None:
+        """A call took longer than ``hang_s``: a hang (PLUGIN_FAULT), unless the thread
+        was kept from its CPU. In a real-time loop the thread's usage at the tick's start
+        tells: a call that neither slept (no voluntary context switch) nor ran on the CPU
+        for ``hang_s`` since then spent the time preempted, or on a virtual CPU the host
+        had stopped (with paravirtual steal accounting, steal time is not the thread's CPU
+        time; without it a stall still counts as a hang); that stall is recorded, and
+        counted in ``stalls``, but blames no plugin."""
+        at_start = self._tick_usage
+        why = ""
+        if at_start is not None:
+            now = getrusage(RUSAGE_THREAD)
+            cpu_s = (now.ru_utime + now.ru_stime) - (at_start.ru_utime + at_start.ru_stime)
+            waits = now.ru_nvcsw - at_start.ru_nvcsw
+            why = (f"; since the tick began {cpu_s * 1e3:.1f} ms on the CPU and "
+                   f"{waits} voluntary context switch{'es' * (waits != 1)}")
+            if waits == 0 and cpu_s <= self.hang_s:
+                self.stalls += 1
+                what = (f"{who} took {elapsed * 1e3:.1f} ms, {cpu_s * 1e3:.1f} ms of it on "
+                        f"the CPU (the machine ran other work)")
+                if self.events and self.events[-1].startswith("stall"):  # one line a run
+                    self._stall_run += 1
+                    self.events[-1] = f"stall ×{self._stall_run}: {what}"
+                else:
+                    self._stall_run = 1
+                    self.events.append(f"stall: {what}")
+                self._log_event("stall", {"call": who, "elapsed_ms": elapsed * 1e3,
+                                          "cpu_ms": cpu_s * 1e3})
+                return
+        self._fault(f"{who} hung {elapsed * 1e3:.1f} ms (> {self.hang_s * 1e3:.1f} ms{why})")
+
+    def _fault(self, reason: str) -> None:
+        assert self.governor is not None
+        if Status.PLUGIN_FAULT not in self.governor.latched:
+            self.events.append(f"PLUGIN_FAULT: {reason}")
+            self._log_event("plugin_fault", {"reason": reason})
+        self.governor.latch(Status.PLUGIN_FAULT, reason)
+
+    def tick(self, now_ns: int) -> None:
+        """One control period at engine time ``now_ns``: the ``STAGES`` in order."""
+        assert self.governor is not None and self.state is not None
+        t_start = time.perf_counter_ns()
+        self.now_ns = now_ns
+        state, dt = self.state, self.period_s
+        events, age, problem = self._inputs(now_ns, state)
+        self._fsm(events, now_ns, age, state)
+        cmd, gripper = self._map(state, dt)
+        governed = self._govern(cmd, gripper, state, dt, age, problem)
+        new_state = self._robot(governed, state, dt)
+        self._feed(new_state, events)
+        self._record(now_ns, cmd, governed, new_state)
+        self.tick_ns[self.ticks % RING] = time.perf_counter_ns() - t_start
+        self.ticks += 1
+
+    def _timed(self, name: str, stage: Callable) -> Callable:
+        """``stage``, adding its cost (ns) to ``stage_ns[name]`` at each call."""
+        acc = self.stage_ns
+        assert acc is not None
+        clock = time.perf_counter_ns
+
+        def timed(*args: Any) -> Any:
+            t0 = clock()
+            try:
+                return stage(*args)
+            finally:
+                acc[name] += clock() - t0
+
+        return timed
+
+    def _inputs(self, now_ns: int, state: RobotState) -> tuple[list[ModeEvent], float, str]:
+        """Read every source (a simulated operator looks first): (mode events, input age
+        (s), the last invalid sample's problem or "")."""
+        view = None
+        events: list[ModeEvent] = []
+        problem = ""
+        sources = self.sources
+        if self.keyboard and self._kb is not None:
+            sources = {**sources, "keyboard": self._kb[0]}
+        for role, src in sources.items():
+            who = self._input_names[role]
+            if type(src).observe is not InputSource.observe and self._call(
+                    who, src.wants_view, now_ns, fallback=False):
+                if view is None:  # a simulated operator looks: one view for all of them
+                    view = self._call("task.view", self.task.view, state)
+                    if isinstance(view, TaskView):
+                        # ``_value_`` is what ``.value`` returns, without its two calls
+                        view = view.on_console(self.fsm.mode._value_, self.mapper.scales(),
+                                               self.safety.code, self.trial)
+                    elif view is not None:
+                        self._fault(f"task.view returned {type(view).__name__}, not a TaskView")
+                        view = None
+                if view is not None:
+                    self._call(who, src.observe, state, view)
+            sample = self._call(who, src.read, now_ns)
+            if sample is None:
+                continue
+            if not isinstance(sample, Sample):
+                self._fault(f"input {role} returned {type(sample).__name__}, not a Sample")
+                continue
+            if self.recorder is not None:  # with its gesture and truth
+                self.recorder.log_sample(sample, now_ns)
+            events.extend(sample.events)
+            if not sample.valid:
+                problem = f"input {role}: {sample.reason or 'invalid sample'}"
+                continue
+            self.latest[role] = sample
+        return events, self._input_age(now_ns, sources), problem
+
+    def _fsm(self, events: list[ModeEvent], now_ns: int, age: float, state: RobotState) -> None:
+        """The mode FSM takes the events; a source that is fresh again re-anchors."""
+        self._apply_events(events, now_ns)
+        stale = not math.isfinite(age) or age > self.profile.safety.input_timeout_s
+        if self._stale and not stale:
+            self._call("mapper.reset", self.mapper.reset, state)  # reacquired: re-anchor
+        self._stale = stale
+
+    def _map(self, state: RobotState, dt: float) -> tuple[Command, float]:
+        """The mapper's command (hold when it fails) and the gripper it asks for (0-1)."""
+        mapper = self._kb[1] if (self.keyboard and self._kb) else self.mapper
+        samples = self.latest
+        if mapper is not self.mapper:  # keyboard driving: the keyboard's sample only
+            samples = {k: v for k, v in self.latest.items() if k == "keyboard"}
+        cmd = self._call("mapper", mapper.map, samples, self.fsm.mode, state, dt)
+        if not _valid_command(cmd):
+            if cmd is not None:
+                self._fault(f"mapper {mapper.name} returned garbage: {cmd!r:.80}")
+            cmd = Command.hold()
+        gripper = self.fsm.gripper if cmd.gripper is None else min(max(float(cmd.gripper), 0.0),
+                                                                   1.0)
+        return cmd, gripper
+
+    def _govern(self, cmd: Command, gripper: float, state: RobotState, dt: float, age: float,
+                problem: str) -> Command:
+        """The governed command; a latched stop leaves the gripper as it was."""
+        twist, self.safety = self.governor.govern(cmd.twist, state, dt, input_age_s=age,
+                                                  input_problem=problem)
+        if self.safety.latched:
+            gripper = self._gripper_out
+        self._gripper_out = gripper
+        self._count_safety(self.now_ns)
+        return Command(twist, gripper)
+
+    def _robot(self, governed: Command, state: RobotState, dt: float) -> RobotState:
+        """Send, step, and read the robot; the previous state when the backend fails."""
+        self._call("backend.send", self.backend.send, governed)
+        self._call("backend.step", self.backend.step, dt)
+        new_state = self._call("backend.state", self.backend.state, fallback=state)
+        if not isinstance(new_state, RobotState):
+            self._fault("backend.state returned garbage")
+            new_state = state
+        self.state = new_state
+        return new_state
+
+    def _feed(self, new_state: RobotState, events: list[ModeEvent]) -> None:
+        """Score the running trial; feed the wrench back."""
+        if self.trial_running:
+            status = self._call("task", self.task.update, new_state, self.safety, events)
+            if status is not None and status.done:
+                self.task_done = True
+        for role, sink in self.sinks.items():
+            fb = self._call(f"feedback {role}", sink.feed, new_state.force, new_state.torque,
+                            self.safety)
+            if fb is not None:
+                self.vibration = tuple(float(x) for x in fb.vibration_hz)
+
+    def _record(self, now_ns: int, cmd: Command, governed: Command,
+                new_state: RobotState) -> None:
+        """The per-tick channels as one record; /tf every 10th tick. A failed recording
+        holds the robot."""
+        rec = self.recorder
+        if rec is not None:
+            rec.log_tick(now_ns, cmd, governed, self.safety.code, new_state,
+                         self.vibration if self.sinks else None, self.ticks % 10 == 0)
+            if rec.error and Status.PLUGIN_FAULT not in self.governor.latched:
+                self._fault(f"recording failed: {rec.error}")
+
+    def _input_age(self, now_ns: int, sources: dict[str, InputSource]) -> float:
+        """Age (s) of the stalest motion source's newest sample; inf before any sample."""
+        if self.keyboard:
+            sources = {"keyboard": sources["keyboard"]} if "keyboard" in sources else sources
+        age = 0.0
+        motion = False
+        for role in sources:
+            sample = self.latest.get(role)
+            if sample is None:
+                return math.inf
+            if sample.motion:
+                motion = True
+                age = max(age, (now_ns - sample.t_ns) * 1e-9)
+        return age if motion else 0.0
+
+    def _apply_events(self, events: list[ModeEvent], now_ns: int) -> None:
+        for ev in events:
+            tr = self.fsm.handle(ev, now_ns)
+            if tr is None:
+                continue
+            self.events.append(f"{tr.event.value}: {tr.old.value} → {tr.new.value}")
+            if self.recorder is not None:
+                self.recorder.log("/mode", now_ns, {"event": tr.event.value, "from": tr.old.value,
+                                                    "to": tr.new.value,
+                                                    "gripper": self.fsm.gripper})
+
+    def _count_safety(self, now_ns: int) -> None:
+        active = self.safety.active
+        if active == self._active_prev:
+            return
+        for code in active - self._active_prev:
+            self.safety_events[code.name] += 1
+            self.events.append(f"{code.name}: {self.safety.message}" if code is self.safety.code
+                               else code.name)
+        if self.recorder is not None:
+            self.recorder.log("/safety", now_ns, {
+                "code": self.safety.code.name, "active": sorted(c.name for c in active),
+                "latched": sorted(c.name for c in {*self.safety.latched, *(
+                self.governor.latched if self.governor is not None else ())}),
+                "message": self.safety.message})
+        self._active_prev = active
+
+    # ------------------------------------------------------------------ commands
+
+    def apply(self, command: OperatorCommand) -> None:
+        """Apply an operator command (between ticks).
+
+        Raises:
+            EngineError: a kind the session has no handler for (``quit`` is the transport's).
+        """
+        assert self.governor is not None and self.state is not None
+        kind, value = command.kind, command.value
+        self._log_event("operator", {"command": str(kind), "value": repr(value)})
+        handler = self._handlers.get(kind)
+        if handler is None:
+            raise EngineError(f"unknown operator command {str(kind)!r}")
+        handler(value)
+
+    def _estop(self, _: Any) -> None:
+        self.governor.latch(Status.ESTOP, "operator e-stop")
+
+    def _recover(self, _: Any) -> None:
+        self.governor.recover()
+        self.mapper.reset(self.state)
+        self.events.append("recover: latches cleared; robot held until new motion")
+
+    def _toggle_trial(self, _: Any) -> None:
+        self.stop_trial() if self.trial_running else self.start_trial()
+
+    def _set_scale(self, value: tuple[str, float]) -> None:
+        name, new = value
+        try:
+            self.mapper.set_scale(name, float(new))
+            self.mapper.reset(self.state)
+        except ValueError as exc:
+            self.events.append(f"scale: {exc}")
+
+    def _clutch(self, _: Any) -> None:
+        self._apply_events([ModeEvent.CLUTCH], self.now_ns)
+
+    def _mode_event(self, value: str) -> None:
+        self._apply_events([ModeEvent(value)], self.now_ns)
+
+    def _keyboard(self, value: Any) -> None:
+        self._set_keyboard(bool(value))
+
+    def _key(self, value: Any) -> None:
+        if self.keyboard and self._kb is not None:
+            self._kb[0].key(str(value), self.now_ns)
+
+    def between_ticks(self, commands: Iterable[OperatorCommand]) -> bool:
+        """What a console's engine does after each tick: apply the operator's commands
+        (a bad one goes to ``events``), then end a trial whose task is done. Replaying a
+        console session repeats exactly this. True when a command was applied."""
+        applied = False
+        for cmd in commands:
+            try:
+                self.apply(cmd)
+            except ConsoleError as exc:
+                self.events.append(str(exc))
+            applied = True
+        if self.task_done and self.trial_running:
+            self.stop_trial()
+        return applied
+
+    def _set_keyboard(self, on: bool) -> None:
+        if on and self._kb is None:
+            src = self._make("input", PluginSpec("keyboard", self._defaults("input", "keyboard")),
+                             "keyboard")
+            mapper = self._make("mapper", PluginSpec(
+                "passthrough", self._defaults("mapper", "passthrough")), "keyboard")
+            src.open()
+            self._kb = (src, mapper)
+        self.keyboard = on
+        assert self.state is not None
+        (self._kb[1] if on and self._kb else self.mapper).reset(self.state)
+        self.events.append(f"keyboard driving {'on' if on else 'off'}")
+
+    def _defaults(self, kind: str, name: str) -> dict[str, Any]:
+        return {o.name: o.default for o in self.registry.get(kind, name).options}
+
+    # ------------------------------------------------------------------ loops
+
+    def run(self, *, duration_s: float | None = None,
+            stop: Callable[[], bool] | None = None) -> None:
+        """Run one trial to its end (task done, ``duration_s`` or ``max_trial_s``)."""
+        limit_s = duration_s if duration_s is not None else self.profile.engine["max_trial_s"]
+        limit_ticks = max(1, int(round(limit_s / self.period_s)))
+        self.start_trial()
+        if self.realtime:
+            self.run_realtime(until=lambda: self.task_done or self.ticks >= limit_ticks or bool(
+                stop and stop()))
+        else:
+            while not self.task_done and self.ticks < limit_ticks:
+                self.tick(self.ticks * self.period_ns)
+        self.stop_trial()
+
+    def claim_loop_thread(self, *, alone: bool = False) -> str:
+        """Give the calling thread a real-time loop's scheduling; say what it got.
+
+        The thread keeps to one CPU core, ``core`` (other processes, the UI's
+        included, keep to the others) and asks for ``SCHED_FIFO`` at ``engine.rt_priority``, as
+        ros2_control's controller manager does, so a wake-up at the deadline preempts
+        whatever else the core runs. Without the privilege (``CAP_SYS_NICE`` or an
+        ``rtprio`` limit) the loop keeps normal scheduling and the note says so; it is also
+        added to the session's events. With ``alone`` (the process engine) every other
+        thread of this process and of its child processes (the recording's writer, native
+        library threads) moves to the remaining cores first, so the loop has its core to
+        itself. While the session is open (until ``close()``) the core holds an
+        ``IdleLatencyRequest`` of ``engine.rt_idle_latency_us`` (-1: none). Linux only;
+        elsewhere nothing changes.
+        """
+        notes = []
+        cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+        core = self._loop_core()
+        if cores and core not in cores:
+            raise EngineError(f"the loop's core {core} is not one of its thread's cores {cores}")
+        others = [c for c in cores if c != core]
+        latency = int(self.profile.engine["rt_idle_latency_us"])
+        if cores and latency >= 0 and self._idle_request is None:
+            # before the moves below, so its guard process moves with the other children
+            self._idle_request = IdleLatencyRequest(core, latency)
+        notes.append(claim_core(core, others, alone=alone))
+        if self._idle_request is not None:
+            notes.append(self._idle_request.note)
+        notes.append(claim_fifo(int(self.profile.engine["rt_priority"])))
+        notes = [n for n in notes if n]
+        note = ", ".join(notes)
+        if note:
+            self.events.append(f"engine: {note}")
+        return note
+
+    def _loop_core(self) -> int:
+        """``core``, or ``loop_core``'s choice among this thread's cores (kept in ``core``;
+        -1 where the platform has no affinity)."""
+        if self.core is None:
+            if not hasattr(os, "sched_getaffinity"):
+                return -1
+            self.core = loop_core(os.sched_getaffinity(0))
+        return self.core
+
+    def run_realtime(self, until: Callable[[], bool], *,
+                     between: Callable[[], None] | None = None) -> None:
+        """Tick on absolute deadlines until ``until()``; ``between()`` runs after each tick.
+
+        A period that ends past its deadline counts in ``deadline_misses`` and is kept, with
+        where its time went, in ``misses``. While the loop runs, the objects that exist when
+        it starts (modules, plugins, models) are frozen out of the garbage collector
+        (``gc.freeze``, after a collection), so a full collection scans only what the loop
+        made since: in the console's engine process an unfrozen one took ≈ 15 ms about once
+        a minute, a missed deadline each time."""
+        gc.collect()
+        gc.freeze()
+        try:
+            t0 = time.monotonic_ns()
+            k = 0
+            while not until():
+                start = t0 + k * self.period_ns
+                deadline = start + self.period_ns
+                t_tick = time.monotonic_ns()
+                if RUSAGE_THREAD is not None:
+                    self._tick_usage = getrusage(RUSAGE_THREAD)
+                self.tick(t_tick)
+                t_between = time.monotonic_ns()
+                if between is not None:
+                    between()
+                k += 1
+                now = time.monotonic_ns()
+                if now > deadline:
+                    self.deadline_misses += 1
+                    self.misses.append(DeadlineMiss(now, (now - deadline) / 1e3,
+                                                    (t_tick - start) / 1e3,
+                                                    (t_between - t_tick) / 1e3,
+                                                    (now - t_between) / 1e3))
+                    behind = (now - deadline) // self.period_ns
+                    k += int(behind)  # skip the periods already lost; never burst to catch up
+                else:
+                    time.sleep((deadline - now) / 1e9)
+        finally:
+            self._tick_usage = None
+            gc.unfreeze()
+
+
+
+
+def run_headless(profile: Profile, *, seed: int | None = None, task: str | None = None,
+                 operator: str | None = None, duration_s: float | None = None,
+                 realtime: bool = False, record: str | Path | None = None,
+                 plugins_dir: str | Path | None = None,
+                 recorded: Mapping[str, bytes] | None = None,
+                 overwrite: bool = False) -> dict[str, Any]:
+    """Run one trial without a UI and return the report (the ``teleop run --json`` object);
+    ``recorded``: the attachments of the recording a replay replays; ``overwrite``: the
+    recording may replace an existing file."""
+    if task:
+        profile = profile.with_task(task)
+    if operator:
+        profile = profile.with_operator(operator)
+    session = Session(profile, seed=seed, record=record, realtime=realtime,
+                      plugins_dir=plugins_dir, recorded=recorded, overwrite=overwrite)
+    try:
+        session.open()
+        if realtime:
+            session.claim_loop_thread()
+        t0 = time.perf_counter()  # the trial's wall time: loading the scene is not ticking
+        session.run(duration_s=duration_s)
+        wall_s = time.perf_counter() - t0
+    finally:
+        session.close()
+    return session.report(wall_s)
