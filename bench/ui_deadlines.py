@@ -109,7 +109,8 @@ def headless(seconds: float) -> dict:
 
 
 def _headless_loop(seconds: float, out: dict) -> None:
-    from console.engine import Session, loop_core
+    from console.engine.realtime import loop_core
+    from console.engine.session import Session
 
     session = Session(profile(), realtime=True)
     session.open()
@@ -171,9 +172,9 @@ def _proc_cpu_s(pid: int) -> float:
 def ui_child(out: str, seconds: float, estop: bool) -> None:
     """Run the dashboard on this process's terminal; write the figures to ``out``."""
     from console.app import create_app
-    from console.engine import loop_core
+    from console.engine.realtime import loop_core
 
-    core = loop_core(os.sched_getaffinity(0))  # the engine's (TELEOP_RT_CORE, inherited)
+    core = loop_core(os.sched_getaffinity(0))  # the engine's (TELEOP_RT_CORE, as the parent set)
     app = create_app(profile(), engine="process", record=None)
     stats: dict = {}
 
@@ -281,9 +282,9 @@ def dashboard(seconds: float, estop: bool = False) -> dict:
     """The dashboard on a real pty (child process) with the engine in its own process.
 
     Once the child is spawned (it and the engine it starts keep this thread's cores), this
-    thread, the pty's reader, keeps off the engine's core (``loop_core``, chosen here so
-    the console and its engine inherit the choice)."""
-    from console.engine import loop_core
+    thread, the pty's reader, keeps off the engine's core (``loop_core``: the child console
+    reads the same ``TELEOP_RT_CORE``)."""
+    from console.engine.realtime import loop_core
 
     cores = os.sched_getaffinity(0)
     engine_core = loop_core(cores)
@@ -425,12 +426,15 @@ def interleaved(seconds: float) -> tuple[list[dict], list[dict], list[str]]:
     """Both arms in ``BLOCKS`` blocks of ``seconds / BLOCKS`` each, ABBA order; the
     headless blocks, the dashboard blocks (the last with the e-stop presses), the order.
     Each block notes the load average at its start and its ``Neighbours`` CPU time."""
-    from console.engine import loop_core
+    from console.engine.realtime import RT_CORE_ENV, loop_core
 
     block_s = seconds / BLOCKS
     hs, ds, order = [], [], []
-    # chosen once here: both arms' engines and the console inherit it (TELEOP_RT_CORE)
-    neighbours = Neighbours(loop_core(os.sched_getaffinity(0)))
+    # chosen once here; the dashboard arm's console (a child process) is told it as a user
+    # would tell it, so both arms' engines take the same core
+    core = loop_core(os.sched_getaffinity(0))
+    os.environ[RT_CORE_ENV] = str(core)
+    neighbours = Neighbours(core)
     try:
         for i in range(BLOCKS):
             for arm in ("H", "D") if i % 2 == 0 else ("D", "H"):

@@ -274,6 +274,28 @@ def test_inline_transport_runs_trials_and_takes_commands():
     assert not handle.alive()
 
 
+def test_commands_by_name_or_kind_are_one_and_a_bad_one_is_an_event(tmp_path):
+    from console.engine import CommandKind
+    from console.recording import open_reader
+
+    assert OperatorCommand("estop") == OperatorCommand(CommandKind.ESTOP)
+    assert OperatorCommand("estop").kind is CommandKind.ESTOP
+    session = Session(load_profile(DEMO), record=tmp_path / "c.mcap")
+    session.open()
+    try:
+        assert session.between_ticks([OperatorCommand("bogus", 1), OperatorCommand("quit")])
+        assert list(session.events)[-2:] == ["unknown operator command 'bogus'",
+                                             "unknown operator command 'quit'"]
+        session.between_ticks([OperatorCommand(CommandKind.ESTOP)])
+        session.tick(0)
+        assert Status.ESTOP in session.safety.latched
+    finally:
+        session.close()
+    logged = [m.payload["command"] for m in open_reader(tmp_path / "c.mcap").messages(
+        ["/trial/events"]) if m.payload.get("event") == "operator"]
+    assert logged == ["bogus", "quit", "estop"]  # the names, as replays read them
+
+
 def test_a_first_trial_after_driving_starts_from_the_task_scene():
     """The console's operator drives before pressing ``t``: the first trial still starts
     from the scene ``open`` set (the same seeded reset, the robot homed), as every later
@@ -347,6 +369,41 @@ def test_parent_killed_engine_exits_within_1s():
     finally:
         parent.kill()
         parent.wait(5)
+
+
+UNGUARDED = textwrap.dedent(f'''
+    import time
+    from console.engine import OperatorCommand, start_engine
+    from console.profiles import load_profile
+    h = start_engine(load_profile({str(DEMO.resolve())!r}), transport="process")
+    t0 = time.monotonic()
+    while (s := h.latest()) is None or s.ticks < 50:
+        assert h.alive(), h.error()
+        assert time.monotonic() - t0 < 30, "no snapshot in 30 s"
+        time.sleep(0.01)
+    h.send(OperatorCommand("estop"))
+    while "ESTOP" not in {{c.name for c in s.safety.latched}}:
+        assert h.alive() and time.monotonic() - t0 < 30, h.error() or "no e-stop"
+        time.sleep(0.01)
+        s = h.latest()
+    h.close()
+    print("estopped at tick", s.ticks, "exit", h.process.exitcode, "error", repr(h.error()))
+''')
+
+
+@pytest.mark.parametrize("how", ["stdin", "file"])
+def test_a_script_without_a_main_guard_runs_a_process_engine(tmp_path, how):
+    """The engine process imports its own module only: a script read from stdin
+    (``python -``) or a file without ``if __name__ == "__main__"`` starts it as usual."""
+    if how == "stdin":
+        args, text = [sys.executable, "-"], UNGUARDED
+    else:
+        (tmp_path / "drive.py").write_text(UNGUARDED)
+        args, text = [sys.executable, str(tmp_path / "drive.py")], None
+    done = subprocess.run(args, input=text, capture_output=True, text=True, timeout=120,
+                          cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert re.fullmatch(r"estopped at tick \d+ exit 0 error ''\n", done.stdout), done.stdout
 
 
 def test_hang_past_two_deadlines_latches_in_an_engine_process(faulty_dir: Path):
@@ -873,6 +930,21 @@ def test_the_loop_takes_the_core_devices_interrupt_least_the_last_on_a_tie():
     assert quietest_core([0, 1, 2], {0: 5, 1: 3, 2: 3}) == 2
     assert quietest_core([1, 2], {0: 0, 1: 9, 2: 4}) == 2  # only the process's cores
     assert quietest_core([0, 1], {0: 0}) == 1  # no count for a core: the last
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two cores")
+@pytest.mark.parametrize("which", [0, -1])
+def test_the_session_gives_its_core_to_the_recordings_writer(tmp_path, monkeypatch, which):
+    cores = sorted(os.sched_getaffinity(0))
+    monkeypatch.setenv("TELEOP_RT_CORE", str(cores[-1 - which]))  # the other: not read here
+    session = Session(load_profile(DEMO), realtime=True, core=cores[which],
+                      record=tmp_path / "w.mcap")
+    session.open()
+    try:
+        writer = os.sched_getaffinity(session.recorder._proc.pid)
+    finally:
+        session.close()
+    assert writer == set(cores) - {cores[which]}
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="Linux scheduling API")
