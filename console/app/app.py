@@ -20,7 +20,7 @@ import os
 import time
 from datetime import datetime
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 from textual import work
 from textual.app import App
@@ -30,6 +30,7 @@ from textual.events import Key
 from console.app.screens import ConfirmScreen, Dashboard, ProfileErrorsScreen, ProfileListScreen
 from console.app.views import format_bytes, step_scale
 from console.engine.commands import CommandKind, OperatorCommand
+from console.engine.transport import EngineHandle
 from console.errors import ConsoleError, ProfileError
 from console.profiles import DEFAULT_KEYS, Profile, list_profiles, load_profile, recordings_dir
 from console.types import LATCHING, Snapshot
@@ -60,16 +61,6 @@ BINDING_SPECS: tuple[tuple[str, str, str, Binding.Group | None, bool], ...] = (
 """The dashboard's bindings; default keys come from ``console.profiles.DEFAULT_KEYS`` and a
 profile's ``[ui.keys]`` remaps them by id. E-stop is a priority binding: it acts on every
 screen, modals included."""
-
-
-class EngineHandle(Protocol):
-    """What the app needs of an engine (``console.engine.EngineHandle``)."""
-
-    def latest(self) -> Snapshot | None: ...  # noqa: D102
-    def send(self, command: Any) -> None: ...  # noqa: D102
-    def alive(self) -> bool: ...  # noqa: D102
-    def error(self) -> str: ...  # noqa: D102
-    def close(self, timeout_s: float = 2.0) -> None: ...  # noqa: D102
 
 
 def default_recording_path(profile: Profile) -> Path:
