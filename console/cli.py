@@ -1,7 +1,8 @@
 """The ``teleop`` command line. Heavy modules are imported inside the commands only.
 
 Every error a user can cause exits non-zero with one clear line on stderr; invalid
-profiles exit 2 with one ``FILE:LINE: message`` per problem.
+profiles exit 2 with one ``FILE:LINE: message`` per problem. ``teleop run``'s exit codes
+are ``RUN_EXIT_CODES``.
 """
 
 from __future__ import annotations
@@ -9,8 +10,25 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import math
+import signal
 import sys
+import threading
 from collections.abc import Sequence
+
+EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_LATCHED, EXIT_RECORDING = 0, 1, 2, 3, 4
+EXIT_SIGINT, EXIT_SIGTERM = 130, 143
+"""128 + the signal's number, as a shell reports a process a signal ended."""
+RUN_EXIT_CODES = f"""exit codes:
+  {EXIT_OK}    success (the trial ran to its end, nothing latched)
+  {EXIT_ERROR}    an error before the loop (a plugin, a device, the engine)
+  {EXIT_USAGE}    a usage or profile error
+  {EXIT_LATCHED}    the run ended on a latched safety fault (the report's "latched")
+  {EXIT_RECORDING}    the recording failed (the report's "recording_error")
+  {EXIT_SIGINT}  stopped by SIGINT (Ctrl-C)   {EXIT_SIGTERM}  stopped by SIGTERM
+SIGINT and SIGTERM stop the robot (zero command), end the trial and close the
+recording complete, then print the report."""
+SEED_MAX = 2**32 - 1
 
 CORE_COMMANDS = {
     "run": "run one trial headless and print its report",
@@ -35,8 +53,10 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile", help="profile name or path (default: the embedded default)")
     p.add_argument("--task", help="use this task plugin instead of the profile's")
     p.add_argument("--operator", help="use this input source instead of the profile's")
-    p.add_argument("--seed", type=int, help="session seed (default: the profile's)")
-    p.add_argument("--duration", type=float, help="stop the trial after S seconds")
+    p.add_argument("--seed", type=int, help=f"session seed 0..{SEED_MAX} (default: the "
+                   "profile's)")
+    p.add_argument("--duration", type=float, help="stop the trial after S seconds (finite, > 0;"
+                   " wall seconds with --realtime)")
     p.add_argument("--realtime", action="store_true", help="pace at wall-clock rate")
     p.add_argument("--record", metavar="PATH", help="record the session to this MCAP file")
     p.add_argument("--overwrite", action="store_true", help="let --record replace a file")
@@ -47,20 +67,67 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from console.engine import run_headless
+    from console.errors import UsageError
     from console.profiles import load_profile
 
+    if args.seed is not None and not 0 <= args.seed <= SEED_MAX:
+        raise UsageError(f"--seed must be an integer in 0..{SEED_MAX}, got {args.seed}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise UsageError(f"--duration must be a finite number of seconds > 0, got "
+                         f"{args.duration}")
     profile = load_profile(args.profile, overrides=args.set, plugins_dir=args.plugins_dir)
-    if args.duration is not None and not (args.duration > 0):
-        raise _usage(f"--duration must be > 0, got {args.duration}")
-    report = run_headless(profile, seed=args.seed, task=args.task, operator=args.operator,
-                          duration_s=args.duration, realtime=args.realtime, record=args.record,
-                          plugins_dir=args.plugins_dir, overwrite=args.overwrite)
+    with _StopOnSignals() as stopped:
+        report = run_headless(profile, seed=args.seed, task=args.task, operator=args.operator,
+                              duration_s=args.duration, realtime=args.realtime,
+                              record=args.record, plugins_dir=args.plugins_dir,
+                              overwrite=args.overwrite, stop=stopped.is_set)
     if args.json:
         print(json.dumps(report))
     else:
         for key, value in report.items():
             print(f"{key:>22}: {value}")
-    return 0
+    return run_exit_code(report, stopped.signum)
+
+
+def run_exit_code(report: dict, signum: int = 0) -> int:
+    """``teleop run``'s exit code for its report (``RUN_EXIT_CODES``); a stop by a signal
+    wins, then a failed recording, then a latched fault."""
+    if signum:
+        return EXIT_SIGINT if signum == signal.SIGINT else EXIT_SIGTERM
+    if report.get("recording_error"):
+        return EXIT_RECORDING
+    if report.get("latched"):
+        return EXIT_LATCHED
+    return EXIT_OK
+
+
+class _StopOnSignals:
+    """While entered, SIGINT and SIGTERM set a flag the engine's loop polls (``is_set``)
+    instead of raising in the middle of a tick; ``signum`` is the first one received. The
+    previous handlers come back on exit."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.signum = 0
+        self._previous: dict[int, object] = {}
+
+    def is_set(self) -> bool:
+        return self.signum != 0
+
+    def _handle(self, signum: int, frame: object) -> None:
+        self.signum = self.signum or signum
+
+    def __enter__(self) -> _StopOnSignals:
+        if threading.current_thread() is not threading.main_thread():
+            return self  # only the main thread may set handlers; signals stay as they are
+        for sig in self.SIGNALS:
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)  # type: ignore[arg-type]
 
 
 def _configure_plugins(p: argparse.ArgumentParser) -> None:
@@ -138,14 +205,6 @@ def _to_toml(data: dict, prefix: str = "") -> str:
     return "\n".join(lines)
 
 
-class _UsageError(Exception):
-    pass
-
-
-def _usage(message: str) -> _UsageError:
-    return _UsageError(message)
-
-
 CORE = {
     "run": (_configure_run, _cmd_run),
     "plugins": (_configure_plugins, _cmd_plugins),
@@ -162,7 +221,9 @@ def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     wanted = next((a for a in argv if not a.startswith("-")), None)
     for name, help_text in CORE_COMMANDS.items():
-        p = sub.add_parser(name, help=help_text, description=help_text)
+        extra = {"epilog": RUN_EXIT_CODES,
+                 "formatter_class": argparse.RawDescriptionHelpFormatter} if name == "run" else {}
+        p = sub.add_parser(name, help=help_text, description=help_text, **extra)
         _add_common(p)
         if name in CORE:
             CORE[name][0](p)
@@ -183,7 +244,7 @@ def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``teleop`` console script."""
-    from console.errors import ConsoleError, ProfileError
+    from console.errors import ConsoleError, ProfileError, UsageError
 
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
@@ -191,7 +252,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
         if args.command is None:
             parser.print_help()
-            return 2
+            return EXIT_USAGE
         if args.command in CORE:
             return CORE[args.command][1](args)
         if args.command in MODULE_COMMANDS:
@@ -206,13 +267,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ProfileError as exc:
         for line in exc.problems:
             print(line, file=sys.stderr)
-        return 2
-    except (ConsoleError, _UsageError) as exc:
+        return EXIT_USAGE
+    except UsageError as exc:
         print(f"teleop: {exc}", file=sys.stderr)
-        return 1
+        return EXIT_USAGE
+    except ConsoleError as exc:
+        print(f"teleop: {exc}", file=sys.stderr)
+        return EXIT_ERROR
     except KeyboardInterrupt:
         print("teleop: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_SIGINT
     except BrokenPipeError:  # `teleop report … | head`: the reader left; that is fine
         import os
 

@@ -52,3 +52,9 @@ class RecordingError(ConsoleError):
     """A recording could not be written or read."""
 
     title = "recording error"
+
+
+class UsageError(ConsoleError):
+    """A command-line argument is out of range or names something unusable (exit 2)."""
+
+    title = "usage error"

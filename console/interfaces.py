@@ -117,11 +117,13 @@ class Plugin:
         self.context = context or PluginContext(role=self.name)
 
     @classmethod
-    def check_options(cls, opts: Mapping[str, Any]) -> dict[str, str]:
-        """Combinations of valid options the plugin would refuse when it runs, so that
-        ``teleop profile check`` reports them: option name -> why ({} when none).
-        ``opts`` are the validated options with defaults filled in."""
-        return {}
+    def validate(cls, options: Mapping[str, Any]) -> list[str]:
+        """Problems across options that each passed its own ``Option`` check (``f_min_hz``
+        above ``f_max_hz``, a file that is missing): one line each, starting with the
+        option it concerns as ``"<option>: why"``, so ``profile check`` reports it at that
+        key's line. ``options`` has every default filled in. Runs while a profile is loaded,
+        before anything is constructed; nothing is opened. Default: no problems."""
+        return []
 
     def attachments(self) -> dict[str, tuple[str, bytes]]:
         """What the session's recording must carry to replay this plugin (a gesture model,

@@ -15,6 +15,7 @@ import hashlib
 import math
 import os
 import re
+import stat
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -173,8 +174,9 @@ def resolve(name_or_path: str | Path) -> Path:
     text = str(name_or_path)
     path = Path(text).expanduser()
     if path.suffix == ".toml" or os.sep in text or path.exists():
-        if not path.is_file():
-            raise ProfileError([f"{path}: no such profile file"])
+        problem = _not_a_file(path)
+        if problem:
+            raise ProfileError([f"{path}: {problem}"])
         return path
     for name, p in list_profiles():
         if name == text:
@@ -183,6 +185,47 @@ def resolve(name_or_path: str | Path) -> Path:
     hint = difflib.get_close_matches(text, names, n=1)
     raise ProfileError([f"no profile named {text!r}" + (f"; did you mean {hint[0]!r}?" if hint
                         else "") + f" (profiles: {', '.join(names) or 'none'})"])
+
+
+def _not_a_file(path: Path) -> str:
+    """Why ``path`` cannot be read as a profile ("" when it is a regular file)."""
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        return "no such profile file"
+    except OSError as exc:
+        return f"cannot read: {exc.strerror or exc}"
+    if stat.S_ISDIR(mode):
+        return "is a directory, not a profile file"
+    if not stat.S_ISREG(mode):
+        kind = "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else \
+            "a device"
+        return f"is {kind}, not a regular file: a profile must be a .toml file"
+    return ""
+
+
+def read_profile_text(path: Path) -> str:
+    """The text of a profile file; a FIFO, a device or a directory is refused without
+    blocking on it (opened non-blocking, checked by ``fstat``). A UTF-8 byte-order mark is
+    dropped (editors on Windows write one; TOML itself does not allow it)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except OSError as exc:
+        problem = _not_a_file(path) or f"cannot read: {exc.strerror or exc}"
+        raise ProfileError([f"{path}: {problem}"]) from None
+    with os.fdopen(fd, "rb") as f:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise ProfileError([f"{path}: {_not_a_file(path) or 'not a regular file'}"])
+        try:
+            data = f.read()
+        except OSError as exc:
+            raise ProfileError([f"{path}: cannot read: {exc.strerror or exc}"]) from None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise ProfileError([f"{path}:{line}: not UTF-8 text ({exc.reason} at byte "
+                            f"{exc.start})"]) from None
 
 
 def default_profile() -> str:
@@ -210,10 +253,7 @@ def load_profile(name_or_path: str | Path | None = None, *,
         ProfileError: with every ``FILE:LINE: message`` problem.
     """
     path = resolve(name_or_path if name_or_path is not None else default_profile())
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ProfileError([f"{path}: cannot read: {exc}"]) from None
+    text = read_profile_text(path)
     return parse_profile(text, path=path, overrides=overrides, plugins_dir=plugins_dir)
 
 
@@ -225,21 +265,48 @@ def parse_profile(text: str, *, path: Path | None = None, name: str | None = Non
                   plugins_dir: str | Path | None = None) -> Profile:
     """Validate profile text (see ``load_profile``)."""
     label = str(path) if path else "<profile>"
+    text = text.removeprefix("\ufeff")  # a UTF-8 byte-order mark, as Windows editors write
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         m = _TOML_LINE.search(str(exc))
         raise ProfileError([f"{label}:{m.group(1) if m else 1}: invalid TOML: {exc}"]) from None
+    except RecursionError:
+        raise ProfileError([f"{label}:{_deepest_line(text)}: arrays or tables nested too "
+                            f"deeply to read"]) from None
     lines = _LineIndex(text)
     problems: list[str] = []
+    overridden: dict[tuple[str, ...], str] = {}
     for item in overrides or []:
-        _apply_override(data, item, problems)
-    v = _Validator(label, lines, problems, plugins_dir)
-    profile = v.profile(data, name or (path.stem if path else "profile"), path, text)
+        key = _apply_override(data, item, problems)
+        if key:
+            overridden[key] = item
+    v = _Validator(label, lines, problems, plugins_dir, overridden)
+    try:
+        profile = v.profile(data, name or (path.stem if path else "profile"), path, text)
+    except RecursionError:
+        raise ProfileError([f"{label}:{_deepest_line(text)}: a value nested too deeply to "
+                            f"check"]) from None
     if problems:
         raise ProfileError(sorted(problems, key=_line_of))
     assert profile is not None
     return profile
+
+
+def _deepest_line(text: str) -> int:
+    """The line where bracket nesting (``[``/``{``, strings not told apart) is deepest."""
+    depth = best = 0
+    line = best_line = 1
+    for ch in text:
+        if ch in "[{":
+            depth += 1
+            if depth > best:
+                best, best_line = depth, line
+        elif ch in "]}":
+            depth -= 1
+        elif ch == "\n":
+            line += 1
+    return best_line
 
 
 def _line_of(problem: str) -> int:
@@ -247,23 +314,28 @@ def _line_of(problem: str) -> int:
     return int(m.group(1)) if m else 0
 
 
-def _apply_override(data: dict, item: str, problems: list[str]) -> None:
+def _apply_override(data: dict, item: str, problems: list[str]) -> tuple[str, ...]:
+    """Apply one ``--set SECTION.KEY=VALUE``; the key path it set (() when refused)."""
     key, sep, raw = item.partition("=")
     parts = [p for p in key.strip().split(".") if p]
     if not sep or len(parts) < 2:
         problems.append(f"--set {item}: expected SECTION.KEY=VALUE (e.g. mapper.eps_l=4)")
-        return
+        return ()
     try:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw.strip()
+    except RecursionError:
+        problems.append(f"--set {item}: the value is nested too deeply to read")
+        return ()
     node = data
     for p in parts[:-1]:
         node = node.setdefault(p, {})
         if not isinstance(node, dict):
             problems.append(f"--set {item}: {p} is not a section")
-            return
+            return ()
     node[parts[-1]] = value
+    return tuple(parts)
 
 
 class _LineIndex:
@@ -306,13 +378,21 @@ def _did_you_mean(word: str, choices: list[str]) -> str:
 
 class _Validator:
     def __init__(self, label: str, lines: _LineIndex, problems: list[str],
-                 plugins_dir: str | Path | None) -> None:
+                 plugins_dir: str | Path | None,
+                 overridden: dict[tuple[str, ...], str] | None = None) -> None:
         self.label, self.lines, self.problems = label, lines, problems
         self.plugins_dir = plugins_dir
+        self.overridden = overridden or {}
         self._registry: Any = None
 
     def err(self, path: tuple[str, ...], message: str) -> None:
-        self.problems.append(f"{self.label}:{self.lines.line(*path)}: {message}")
+        """One problem at ``path``: ``--set ITEM: message`` when ``--set`` gave that value,
+        else ``FILE:LINE: message``."""
+        item = self.overridden.get(path)
+        if item is not None:
+            self.problems.append(f"--set {item}: {message}")
+        else:
+            self.problems.append(f"{self.label}:{self.lines.line(*path)}: {message}")
 
     @property
     def registry(self) -> Any:
@@ -400,14 +480,26 @@ class _Validator:
             hint = _did_you_mean(name, self.registry.names(kind))
             self.err(path + ("plugin",), f"{where} plugin: {exc}{hint}")
             return None
+        before = len(self.problems)
         options = self.options(path, table, cls.options, owner=name)
-        try:
-            refused = dict(cls.check_options(options))
-        except Exception as exc:  # noqa: BLE001 - a plugin's bug, reported as a problem
-            refused = {"plugin": f"{name}.check_options raised {type(exc).__name__}: {exc}"}
-        for key, message in refused.items():
-            self.err(path + (key,), f"{'.'.join(path)}.{key}: {message}")
+        if len(self.problems) == before:  # cross-option checks see only valid values
+            self.cross_check(path, cls, options)
         return PluginSpec(name, options)
+
+    def cross_check(self, path: tuple[str, ...], cls: Any, options: dict[str, Any]) -> None:
+        """Run the plugin's ``validate``; a message ``"<option>: why"`` goes to that key."""
+        where = "[" + ".".join(path) + "]"
+        try:
+            messages = list(cls.validate(dict(options)))
+        except Exception as exc:  # a broken plugin is one line, not a traceback
+            self.err(path, f"{where} plugin {cls.name!r}: validate raised "
+                     f"{type(exc).__name__}: {exc}")
+            return
+        names = {o.name for o in cls.options}
+        for message in messages:
+            key = str(message).partition(":")[0].strip()
+            at = path + (key,) if key in names else path
+            self.err(at, f"{'.'.join(path)}.{message}" if key in names else f"{where} {message}")
 
     def options(self, path: tuple[str, ...], table: dict, declared: tuple[Option, ...] | Any,
                 owner: str | None = None) -> dict[str, Any]:

@@ -55,6 +55,17 @@ class ReplaySource(InputSource):
         Option("role", "str", "", "the recorded role to replay (default: this role)"),
     )
 
+    @classmethod
+    def validate(cls, options: Any) -> list[str]:
+        """``file`` names an existing regular file (``open`` reads it)."""
+        path = options["file"]
+        if not path:
+            return ["file: no recording given (file = \"PATH.mcap\")"]
+        if not Path(path).expanduser().is_file():
+            what = "a directory" if Path(path).expanduser().is_dir() else "no such file"
+            return [f"file: {path!r}: {what}, not a recording"]
+        return []
+
     def __init__(self, options: Any = None, context: Any = None) -> None:
         super().__init__(options, context)
         self._samples: list[tuple[int, Sample]] = []

@@ -201,6 +201,7 @@ class Session(Outputs):
         self._opened = False
         if self.trial_running:
             self.stop_trial()
+        self._command_zero()
         for plugin in [*self.sources.values(), *self.sinks.values(), self.backend,
                        *(self._kb or ())[:1]]:
             try:
@@ -210,6 +211,18 @@ class Session(Outputs):
         if self.recorder is not None:
             self.recorder.close(complete=True)
         self._hook("session_finished", session=self, results=[r for _, r in self.results])
+
+    def _command_zero(self) -> None:
+        """Send the backend a zero twist (the gripper as it was) and record it as the last
+        ``/command/governed``, at the next tick's time, so a session stopped mid-motion ends
+        commanding no motion."""
+        if self.governor is None:
+            return
+        zero = Command(np.zeros(6), self._gripper_out)
+        self._call("backend.send", self.backend.send, zero)
+        if self.recorder is not None:
+            self.recorder.log("/command/governed", self.now_ns + self.period_ns, {
+                "twist": zero.twist, "gripper": zero.gripper, "code": self.safety.code.name})
 
     def _hook(self, name: str, **kwargs: Any) -> None:
         pm = self.registry.pm
@@ -573,7 +586,8 @@ class Session(Outputs):
 
     def run(self, *, duration_s: float | None = None,
             stop: Callable[[], bool] | None = None) -> None:
-        """Run one trial to its end (task done, ``duration_s`` or ``max_trial_s``)."""
+        """Run one trial to its end (task done, ``duration_s``, ``max_trial_s`` or ``stop()``
+        polled once per tick)."""
         limit_s = duration_s if duration_s is not None else self.profile.engine["max_trial_s"]
         limit_ticks = max(1, int(round(limit_s / self.period_s)))
         self.start_trial()
@@ -581,7 +595,7 @@ class Session(Outputs):
             self.run_realtime(until=lambda: self.task_done or self.ticks >= limit_ticks or bool(
                 stop and stop()))
         else:
-            while not self.task_done and self.ticks < limit_ticks:
+            while not self.task_done and self.ticks < limit_ticks and not (stop and stop()):
                 self.tick(self.ticks * self.period_ns)
         self.stop_trial()
 
@@ -678,10 +692,12 @@ def run_headless(profile: Profile, *, seed: int | None = None, task: str | None 
                  realtime: bool = False, record: str | Path | None = None,
                  plugins_dir: str | Path | None = None,
                  recorded: Mapping[str, bytes] | None = None,
-                 overwrite: bool = False) -> dict[str, Any]:
+                 overwrite: bool = False,
+                 stop: Callable[[], bool] | None = None) -> dict[str, Any]:
     """Run one trial without a UI and return the report (the ``teleop run --json`` object);
     ``recorded``: the attachments of the recording a replay replays; ``overwrite``: the
-    recording may replace an existing file."""
+    recording may replace an existing file; ``stop``: polled once per tick, True ends the
+    trial early (the run then closes as at its end)."""
     if task:
         profile = profile.with_task(task)
     if operator:
@@ -693,7 +709,7 @@ def run_headless(profile: Profile, *, seed: int | None = None, task: str | None 
         if realtime:
             session.claim_loop_thread()
         t0 = time.perf_counter()  # the trial's wall time: loading the scene is not ticking
-        session.run(duration_s=duration_s)
+        session.run(duration_s=duration_s, stop=stop)
         wall_s = time.perf_counter() - t0
     finally:
         session.close()

@@ -42,6 +42,15 @@ class PointBackend(RobotBackend):
         Option("gripper_stroke", "float", 0.085, "gripper full opening (m)", min=0.0, max=0.5),
     )
 
+    @classmethod
+    def validate(cls, options) -> list[str]:
+        """The workspace box is not empty: ``workspace_min < workspace_max`` on every axis."""
+        low, high = options["workspace_min"], options["workspace_max"]
+        if all(a < b for a, b in zip(low, high, strict=True)):
+            return []
+        return [f"workspace_min: {list(low)} must be below workspace_max {list(high)} on "
+                f"every axis (m)"]
+
     def open(self) -> None:
         self._home = np.array(self.opts["home"], dtype=float)
         self._T = np.eye(4)

@@ -42,6 +42,13 @@ class ScriptedSource(InputSource):
         Option("loop", "bool", False, "start over after the last waypoint"),
     )
 
+    @classmethod
+    def validate(cls, options) -> list[str]:
+        """``waypoints`` holds whole points: a multiple of 3 numbers."""
+        n = len(options["waypoints"])
+        return [f"waypoints: {n} numbers is not a multiple of 3 (x, y, z per point)"] if n % 3 \
+            else []
+
     def open(self) -> None:
         flat = np.asarray(self.opts["waypoints"], dtype=float)
         if flat.size % 3:

@@ -34,11 +34,19 @@ class VibrotactileSink(FeedbackSink):
                max=100.0),
     )
 
+    @classmethod
+    def validate(cls, options) -> list[str]:
+        """``f_min_hz`` must not be above ``f_max_hz``."""
+        if options["f_min_hz"] > options["f_max_hz"]:
+            return [f"f_min_hz: {options['f_min_hz']} Hz is above f_max_hz "
+                    f"{options['f_max_hz']} Hz"]
+        return []
+
     def __init__(self, options=None, context=None) -> None:
         super().__init__(options, context)
-        if self.opts["f_min_hz"] > self.opts["f_max_hz"]:
-            raise ValueError(f"vibrotactile: f_min_hz {self.opts['f_min_hz']} is above "
-                             f"f_max_hz {self.opts['f_max_hz']}")
+        problems = self.validate(self.opts)
+        if problems:
+            raise ValueError(f"vibrotactile: {problems[0]}")
         self.last = Feedback()
 
     def frequencies(self, force: np.ndarray) -> np.ndarray:

@@ -248,10 +248,10 @@ class LeapWsSource(_HandsSource):
     )
 
     @classmethod
-    def check_options(cls, opts: Mapping[str, Any]) -> dict[str, str]:
+    def validate(cls, options: Mapping[str, Any]) -> list[str]:
         """The url must be ws:// or wss:// on this machine unless allow_remote."""
-        problem = url_problem(str(opts.get("url", "")), bool(opts.get("allow_remote")))
-        return {"url": problem} if problem else {}
+        problem = url_problem(str(options.get("url", "")), bool(options.get("allow_remote")))
+        return [f"url: {problem}"] if problem else []
 
     def open(self) -> None:
         if getattr(self, "_thread", None) is not None:

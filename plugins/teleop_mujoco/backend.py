@@ -95,10 +95,26 @@ COMMON_OPTIONS = (
 
 
 def _scene_path(opt: str) -> Path:
+    problem = scene_problem(opt)
+    if problem:
+        raise PluginError(f"backend scene {problem}")
+    return Path(opt).expanduser() if opt else SCENE
+
+
+def scene_problem(opt: str) -> str:
+    """Why ``opt`` (the ``scene`` option) is not a readable MJCF file ("" when it is); the
+    file is parsed as XML, not compiled."""
     path = Path(opt).expanduser() if opt else SCENE
     if not path.is_file():
-        raise PluginError(f"backend scene {str(path)!r}: no such MJCF file")
-    return path
+        return f"{str(path)!r}: no such MJCF file" + (" (a directory)" if path.is_dir() else "")
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError, UnicodeDecodeError) as exc:
+        return f"{str(path)!r} is not an MJCF file (not XML: {exc})"
+    if root.tag != "mujoco":
+        return f"{str(path)!r} is not an MJCF file (its root element is <{root.tag}>, not " \
+               f"<mujoco>)"
+    return ""
 
 
 def home_qpos(path: Path) -> np.ndarray:
@@ -118,6 +134,19 @@ class _ArmBackend(RobotBackend):
     """IK, joint reference and limits shared by the two backends."""
 
     options = COMMON_OPTIONS
+
+    @classmethod
+    def validate(cls, options: Any) -> list[str]:
+        """The scene is an MJCF file; the workspace box is not empty on any axis."""
+        problems = []
+        scene = scene_problem(options["scene"])
+        if scene:
+            problems.append(f"scene: {scene}")
+        low, high = options["workspace_min"], options["workspace_max"]
+        if not all(a < b for a, b in zip(low, high, strict=True)):
+            problems.append(f"workspace_min: {list(low)} must be below workspace_max "
+                            f"{list(high)} on every axis (m)")
+        return problems
 
     def __init__(self, options: dict[str, Any] | None = None, context: Any = None) -> None:
         super().__init__(options, context)
