@@ -22,6 +22,7 @@ import csv
 import itertools
 import json
 import multiprocessing as mp
+import os
 import re
 import sys
 import time
@@ -30,7 +31,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-from console.errors import ConsoleError
+from console.errors import ConsoleError, UsageError
 
 
 @dataclass(frozen=True)
@@ -239,7 +240,7 @@ def run(args: argparse.Namespace, executor: Executor | None = None) -> int:
 
     load_profile(args.profile, plugins_dir=getattr(args, "plugins_dir", None))  # fail early
     out = Path(args.out or f"study-{Path(args.profile).stem}")
-    out.mkdir(parents=True, exist_ok=True)
+    _output_folder(out)
     specs = plan(args.profile, args.task, args.grid, args.seeds, out,
                  getattr(args, "plugins_dir", None))
     outcomes: dict[str, dict[str, Any]] = {}
@@ -264,6 +265,18 @@ def run(args: argparse.Namespace, executor: Executor | None = None) -> int:
         print(_table(summary))
         print(f"summary: {out / 'summary.json'}, {out / 'summary.csv'}")
     return 1 if any(r["error"] for r in summary["rows"]) else 0
+
+
+def _output_folder(out: Path) -> None:
+    """Create ``out`` (and its parents) or say in one line why it cannot be the output."""
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot create the folder: {exc.strerror or exc}") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise UsageError(f"--out {out}: the folder is not writable")
 
 
 def _write(out: Path, args: argparse.Namespace, specs: list[TrialSpec],

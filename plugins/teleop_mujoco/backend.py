@@ -171,7 +171,7 @@ class _ArmBackend(RobotBackend):
         try:
             self.kin = ArmKinematics.from_mjcf(self.scene, ARM_JOINTS, TCP_SITE)
             self._probe = ArmKinematics(self.kin.model, TCP_SITE)
-        except ValueError as exc:
+        except (ValueError, RuntimeError) as exc:  # RuntimeError: Pinocchio's MJCF parser
             raise PluginError(f"backend {self.name}: {exc}") from exc
         self.q_home = home_qpos(self.scene)
         self.qd_max = np.full(len(ARM_JOINTS), math.pi)
