@@ -25,7 +25,8 @@ RUN_EXIT_CODES = f"""exit codes:
   {EXIT_USAGE}    a usage or profile error
   {EXIT_LATCHED}    the run ended on a latched safety fault (the report's "latched")
   {EXIT_RECORDING}    the recording failed (the report's "recording_error")
-  {EXIT_SIGINT}  stopped by SIGINT (Ctrl-C)   {EXIT_SIGTERM}  stopped by SIGTERM
+  {EXIT_SIGINT}  stopped by SIGINT (Ctrl-C)
+  {EXIT_SIGTERM}  stopped by SIGTERM
 SIGINT and SIGTERM stop the robot (zero command), end the trial and close the
 recording complete, then print the report."""
 SEED_MAX = 2**32 - 1
