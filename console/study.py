@@ -121,7 +121,7 @@ def parse_grid(text: str) -> list[tuple[str, ...]]:
     """``"a.x=1,2 b.y=3"`` -> every combination as override tuples, in grid order.
 
     Raises:
-        ConsoleError: an item is not ``SECTION.KEY=V1,V2,…`` or a key repeats.
+        UsageError: an item is not ``SECTION.KEY=V1,V2,…`` or a key repeats.
     """
     axes: list[list[str]] = []
     keys: list[str] = []
@@ -129,10 +129,10 @@ def parse_grid(text: str) -> list[tuple[str, ...]]:
         key, sep, values = item.partition("=")
         vals = [v for v in values.split(",") if v != ""]
         if not sep or "." not in key or not vals:
-            raise ConsoleError(f"--grid item {item!r}: expected SECTION.KEY=V1,V2,… "
-                               "(e.g. mapper.eps_l=3,4,5)")
+            raise UsageError(f"--grid item {item!r}: expected SECTION.KEY=V1,V2,… "
+                             "(e.g. mapper.eps_l=3,4,5)")
         if key in keys:
-            raise ConsoleError(f"--grid names {key!r} twice")
+            raise UsageError(f"--grid names {key!r} twice")
         keys.append(key)
         axes.append([f"{key}={v}" for v in vals])
     return [tuple(c) for c in itertools.product(*axes)] if axes else [()]
@@ -147,7 +147,7 @@ def plan(profile: str, task: str | None, grid: str, seeds: int, out: Path,
          plugins_dir: str | None = None) -> list[TrialSpec]:
     """Every trial of the study, in grid × seed order."""
     if seeds < 1:
-        raise ConsoleError(f"--seeds must be >= 1, got {seeds}")
+        raise UsageError(f"--seeds must be >= 1, got {seeds}")
     return [TrialSpec(profile, task, combo, seed, str(out / f"{_slug(combo, seed)}.mcap"),
                       plugins_dir)
             for combo in parse_grid(grid) for seed in range(seeds)]
@@ -235,7 +235,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace, executor: Executor | None = None) -> int:
     """Run (or resume) the study; exit 1 when a trial failed, else 0."""
     if args.jobs < 1:
-        raise ConsoleError(f"--jobs must be >= 1, got {args.jobs}")
+        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
     from console.profiles import load_profile
 
     load_profile(args.profile, plugins_dir=getattr(args, "plugins_dir", None))  # fail early

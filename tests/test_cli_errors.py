@@ -219,3 +219,10 @@ def test_the_shipped_profiles_pass_their_plugins_checks(capsys) -> None:
     files = sorted(str(p) for p in PROFILES.glob("*.toml"))
     code, err, out = _cli(capsys, "profile", "check", *files)
     assert (code, err) == (0, []) and out.count(": ok") == len(files)
+
+
+@pytest.mark.parametrize("arg", ["--seeds=0", "--jobs=0"])
+def test_study_counts_below_one_are_usage_errors(capsys, tmp_path, arg: str) -> None:
+    code, err, _ = _cli(capsys, "study", "--profile", "demo-point", arg, "--out",
+                        str(tmp_path / "s"))
+    assert code == 2 and len(err) == 1 and arg.partition("=")[0] in err[0], err
