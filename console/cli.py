@@ -104,8 +104,9 @@ def run_exit_code(report: dict, signum: int = 0) -> int:
 
 class _StopOnSignals:
     """While entered, SIGINT and SIGTERM set a flag the engine's loop polls (``is_set``)
-    instead of raising in the middle of a tick; ``signum`` is the first one received. The
-    previous handlers come back on exit."""
+    instead of raising in the middle of a tick; ``signum`` is the one received. The first
+    one puts the previous handlers back, so a second (Ctrl-C twice) acts as it would without
+    this: it aborts the closing."""
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -117,7 +118,8 @@ class _StopOnSignals:
         return self.signum != 0
 
     def _handle(self, signum: int, frame: object) -> None:
-        self.signum = self.signum or signum
+        self.signum = signum
+        self._restore()
 
     def __enter__(self) -> _StopOnSignals:
         if threading.current_thread() is not threading.main_thread():
@@ -127,8 +129,12 @@ class _StopOnSignals:
         return self
 
     def __exit__(self, *exc: object) -> None:
+        self._restore()
+
+    def _restore(self) -> None:
         for sig, handler in self._previous.items():
             signal.signal(sig, handler)  # type: ignore[arg-type]
+        self._previous = {}
 
 
 def _configure_plugins(p: argparse.ArgumentParser) -> None:
