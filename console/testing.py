@@ -82,7 +82,8 @@ def context(role: str = "contract", seed: int = 1) -> PluginContext:
 
 
 def check_declarations(cls: type[Plugin]) -> None:
-    """Name, one-line description, options with valid, in-bounds defaults."""
+    """Name, one-line description, options with valid, in-bounds defaults; ``validate`` of
+    the defaults is a list of one-line strings."""
     assert cls.name and cls.name == cls.name.strip(), cls
     assert cls.description and "\n" not in cls.description, cls
     seen = set()
@@ -91,6 +92,10 @@ def check_declarations(cls: type[Plugin]) -> None:
         seen.add(opt.name)
         assert opt.doc, f"{cls.name}.{opt.name} has no doc"
         assert check_value(opt, opt.default) == "", (cls.name, opt.name, opt.default)
+    problems = cls.validate({o.name: o.default for o in cls.options})
+    assert isinstance(problems, list), f"{cls.name}.validate must return a list of str"
+    for p in problems:
+        assert isinstance(p, str) and p and "\n" not in p, (cls.name, p)
 
 
 def check_attachments(plugin: Plugin) -> None:
