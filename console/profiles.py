@@ -128,7 +128,11 @@ def _spec_defaults(kind: str, name: str) -> PluginSpec:
     from console.plugins import registry
 
     cls = registry().get(kind, name)
-    return PluginSpec(name, {o.name: o.default for o in cls.options})
+    options = {o.name: o.default for o in cls.options}
+    problems = cls.validate(dict(options))
+    if problems:  # e.g. ``--operator replay``: no file to replay
+        raise ProfileError([f"{kind} {name!r} with its default options: {p}" for p in problems])
+    return PluginSpec(name, options)
 
 
 # ---------------------------------------------------------------------------- lookup

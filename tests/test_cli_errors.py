@@ -226,3 +226,9 @@ def test_study_counts_below_one_are_usage_errors(capsys, tmp_path, arg: str) -> 
     code, err, _ = _cli(capsys, "study", "--profile", "demo-point", arg, "--out",
                         str(tmp_path / "s"))
     assert code == 2 and len(err) == 1 and arg.partition("=")[0] in err[0], err
+
+
+def test_an_operator_whose_defaults_fail_its_checks_is_a_profile_error(capsys) -> None:
+    code, err, _ = _cli(capsys, "run", "--profile", "demo-point", "--operator", "replay")
+    assert code == 2 and err == ["input 'replay' with its default options: file: no recording "
+                                 "given (file = \"PATH.mcap\")"], err
