@@ -132,8 +132,12 @@ def test_a_signal_stops_the_robot_and_closes_the_recording(tmp_path: Path, sig: 
         assert stopped_s <= 0.5, f"zero command {stopped_s:.3f} s after the signal"
 
 
-def test_sigint_to_the_process_group_as_ctrl_c_sends_it(tmp_path: Path) -> None:
-    """Ctrl-C signals the whole foreground group, the recording's writer process too."""
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
+                         ids=["SIGINT", "SIGTERM"])
+def test_a_signal_to_the_process_group_closes_the_recording(tmp_path: Path, sig: int,
+                                                            code: int) -> None:
+    """Ctrl-C signals the whole foreground group, the recording's writer process too, and
+    a service manager (systemd's default KillMode) sends SIGTERM to every process of it."""
     path = tmp_path / "run.mcap"
     proc = _teleop(*MOVING, "--realtime", "--duration", "30", "--record", str(path),
                    start_new_session=True)
@@ -141,8 +145,8 @@ def test_sigint_to_the_process_group_as_ctrl_c_sends_it(tmp_path: Path) -> None:
     while not (path.exists() and path.stat().st_size > 20_000):
         assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
         time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGINT)
+    os.killpg(proc.pid, sig)
     out, err = proc.communicate(timeout=30)
-    assert proc.returncode == 130, err
+    assert proc.returncode == code, err
     rec = open_reader(path)
     assert rec.complete and [r["trial"] for r in rec.results()] == [1], rec.damage

@@ -424,7 +424,10 @@ def _writer_main() -> int:  # pragma: no cover - runs in the writer process (tes
     # on a busy machine (bench/recording.py measured ≈1.7 ms -> ≈0.35 ms per hand-over).
     with contextlib.suppress(OSError, AttributeError):
         os.nice(10)
-    for sig in ("SIGINT", "SIGHUP", "SIGXFSZ"):
+    # A signal to the whole process group (Ctrl-C, a service manager's SIGTERM) is the
+    # console's to handle: this process finishes the file when its input ends (the
+    # recorder stops it with SIGKILL only when it cannot wait).
+    for sig in ("SIGINT", "SIGTERM", "SIGHUP", "SIGXFSZ"):
         if hasattr(signal, sig):
             signal.signal(getattr(signal, sig), signal.SIG_IGN)
     out = sys.stdout.buffer
