@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from console.kinematics.linalg import is_positive_definite, spd_solve, sym_eigvals
+from console.kinematics.se3 import log_so3
 from console.types import frozen
 
 _PIN_TO_OURS = np.array([3, 4, 5, 0, 1, 2])
@@ -262,23 +263,7 @@ def pose_error(current: np.ndarray, target: np.ndarray) -> np.ndarray:
     ``ω = log(R_t R_cᵀ)`` (axis-angle, rad), ``v = p_t − p_c`` (m); both poses are (4, 4)
     transforms in ``B``.
     """
-    r = target[:3, :3] @ current[:3, :3].T
-    cos = np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)
-    angle = float(np.arccos(cos))
-    axis_raw = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
-    if angle < 1e-9:
-        w = 0.5 * axis_raw
-    elif np.pi - angle < 1e-6:
-        # near π: the axis from the symmetric part, R = 2 a aᵀ − I
-        a = np.sqrt(np.maximum((np.diag(r) + 1.0) / 2.0, 0.0))
-        k = int(np.argmax(a))
-        a = (r[:, k] + np.eye(3)[:, k]) / (2.0 * a[k])
-        a = a / np.linalg.norm(a)
-        if float(a @ axis_raw) < 0:  # the sign comes from the (small) skew part
-            a = -a
-        w = angle * a
-    else:
-        w = angle / (2.0 * np.sin(angle)) * axis_raw
+    w = log_so3(target[:3, :3] @ current[:3, :3].T)
     return np.concatenate([w, target[:3, 3] - current[:3, 3]])
 
 

@@ -9,17 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from console import Command, Limits, Option, RobotBackend, RobotState, TaskSetup
-
-
-def _rotvec_matrix(w: np.ndarray) -> np.ndarray:
-    """Rodrigues: rotation matrix of the rotation vector ``w`` (rad)."""
-    th = float(np.linalg.norm(w))
-    if th < 1e-12:
-        return np.eye(3)
-    k = w / th
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * K @ K
+from console import Command, Limits, Option, RobotBackend, RobotState, TaskSetup, exp_so3
 
 
 class PointBackend(RobotBackend):
@@ -79,7 +69,7 @@ class PointBackend(RobotBackend):
         if not (np.isfinite(dt) and dt > 0):
             return
         tw = np.asarray(self._cmd.twist, dtype=float)
-        self._T[:3, :3] = _rotvec_matrix(tw[:3] * dt) @ self._T[:3, :3]
+        self._T[:3, :3] = exp_so3(tw[:3] * dt) @ self._T[:3, :3]
         self._T[:3, 3] += tw[3:] * dt
         self._twist = tw.copy()
         g = self._cmd.gripper

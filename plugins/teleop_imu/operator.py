@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from console import log_so3
+from console import log_so3, skew
 from teleop_imu import skeleton
 
 READY = np.array([0.0, -0.35, -0.1, -1.35, 0.0])
@@ -32,10 +32,6 @@ READY = np.array([0.0, -0.35, -0.1, -1.35, 0.0])
 COMFORT_LO = np.array([-1.3, -1.9, -1.4, -2.45, -1.4])
 COMFORT_HI = np.array([1.3, 0.8, 0.6, -0.15, 1.4])
 """A person's comfortable joint ranges (rad); near them they clutch and re-centre."""
-
-
-def _skew(p: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
 
 
 def command_jacobian(theta: np.ndarray, a: float, l: float, frame: str,
@@ -46,10 +42,10 @@ def command_jacobian(theta: np.ndarray, a: float, l: float, frame: str,
     c = np.empty((6, 5))
     c[:3] = a * jw
     if frame == "spatial":
-        c[3:] = l * jv - a * (_skew(p_tcp) @ jw)
+        c[3:] = l * jv - a * (skew(p_tcp) @ jw)
     else:
         q = skeleton.fk(theta)[:3, 3]
-        c[3:] = l * (jv - _skew(q) @ jw)
+        c[3:] = l * (jv - skew(q) @ jw)
     return c
 
 
@@ -73,7 +69,7 @@ def hand_rates_for(theta: np.ndarray, v_hand: np.ndarray, l1: float, l2: float,
     """Joint rates moving the person's real hand point at ``v_hand`` (m/s, FBf), damped."""
     j = skeleton.space_jacobian(theta, l1, l2)
     q = skeleton.fk(theta, l1, l2)[:3, 3]
-    jp = j[3:] - _skew(q) @ j[:3]
+    jp = j[3:] - skew(q) @ j[:3]
     return jp.T @ np.linalg.solve(jp @ jp.T + lam * np.eye(3), v_hand)
 
 

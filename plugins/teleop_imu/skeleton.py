@@ -115,17 +115,6 @@ def space_jacobian(theta: np.ndarray, l1: float = 1.0, l2: float = 1.0) -> np.nd
     return j
 
 
-def adjoint(t: np.ndarray) -> np.ndarray:
-    """Adjoint ``[Ad_T] = [[R, 0], [[p] R, R]]`` of ``T = (R, p)`` for ``[ω, v]`` twists, (6, 6)."""
-    r, p = t[:3, :3], t[:3, 3]
-    px = np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
-    ad = np.zeros((6, 6))
-    ad[:3, :3] = r
-    ad[3:, 3:] = r
-    ad[3:, :3] = px @ r
-    return ad
-
-
 def body_jacobian(theta: np.ndarray, l1: float = 1.0, l2: float = 1.0) -> np.ndarray:
     """Body Jacobian ``J_b(θ) = [Ad_{T(θ)^-1}] J_s(θ)``, (6, 5), twists in the hand frame.
 
