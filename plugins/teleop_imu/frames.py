@@ -26,10 +26,6 @@ SENSORS = ("pelvis", "upper_arm", "forearm")
 """Sensor order in every (3, ...) array of this package."""
 
 
-
-
-
-
 def rot_angle(r: np.ndarray) -> float:
     """Rotation angle of a rotation matrix (rad, in [0, π])."""
     c = (np.trace(r) - 1.0) / 2.0
@@ -40,12 +36,6 @@ def yaw_rotation(psi: float) -> np.ndarray:
     """``Rz(ψ)``."""
     c, s = math.cos(psi), math.sin(psi)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def heading(r_g_pelvis_seg: np.ndarray) -> float:
-    """Heading ψ (rad) of the pelvis segment's forward axis projected on the floor."""
-    x = r_g_pelvis_seg[:, 0]
-    return math.atan2(x[1], x[0])
 
 
 def segment_states(quat: np.ndarray, gyro: np.ndarray, r_s_c: np.ndarray

@@ -262,12 +262,10 @@ class LeapWsSource(_HandsSource):
         self._load()
         self._lock = threading.Lock()
         self._newest: HandFrame | None = None
-        self._newest_mono = 0.0
         self._received = 0
         self._taken = 0
         self._bad = 0
         self._connected = False
-        self._version: int | None = None
         self._stop = threading.Event()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._last_frame_mono = time.monotonic()
@@ -330,15 +328,10 @@ class LeapWsSource(_HandsSource):
                 self._bad += 1
             self._error = f"bad frame: {exc}"[:200]
             return
-        if frame is None:
-            try:
-                self._version = int(json.loads(msg).get("version"))
-            except (ValueError, TypeError, AttributeError):
-                self._version = None
+        if frame is None:  # the service's version message: nothing to take
             return
         with self._lock:
             self._newest = frame
-            self._newest_mono = time.monotonic()
             self._received += 1
 
     # ---------------------------------------------------------------- engine side

@@ -15,19 +15,15 @@ lets go of the preload of a contact it was pushed into.
 Reported ``RobotState`` (``mujoco``):
     q, qd: measured arm joints (rad, rad/s); eef: TCP site pose in ``B``; jacobian: the TCP
     site Jacobian at the measured q (``mj_jacSite``, rows ``[ω, v]``); force/torque: the
-    wrench the environment exerts on the tool, in ``B``, about the F/T site at the flange:
-    the F/T sensor reads what the wrist exerts on the gripper subtree (``F_s``, ``τ_s``),
-    and the gripper (mass ``m_g``, centre of mass ``c_g``) obeys
-    ``F_s + m_g g + F_env = m_g a``, so with the accelerometer at ``c_g`` measuring the
-    proper acceleration ``a − g``: ``F_env = m_g (a − g) − F_s`` and
-    ``τ_env = (c_g − p_ft) × m_g (a − g) − τ_s`` (gravity and inertia compensated, the
-    gripper's rotational inertia neglected: ≈ 1e-3 kg m² × α);
+    wrench the environment exerts on the tool, in ``B``, about the F/T site at the flange,
+    the gripper's weight and inertia compensated (``teleop_mujoco.wrench``);
     gripper: opening between the pads (m, 0.085 open); objects: poses of the current
     task's objects (``cylinder``, ``peg``: free bodies; ``hole``: the fixture; the scene's
     others are compiled out of the simulation);
-    contacts: the contact classes touching this step, as sorted pairs from
-    ``("robot", "object", "table", "fixture")`` in that order, e.g. ``("robot", "object")``,
-    ``("object", "table")``, ``("robot", "table")``, ``("object", "fixture")``.
+    contacts: the contact classes touching this step (``teleop_mujoco.contacts``), as
+    sorted pairs from ``("robot", "object", "table", "fixture")`` in that order, e.g.
+    ``("robot", "object")``, ``("object", "table")``, ``("robot", "table")``,
+    ``("object", "fixture")``.
 
 Faults: a non-finite command, a non-finite state, or any new MuJoCo warning (bad qacc /
 qpos / qvel / ctrl, contact or constraint buffer full) restore the last good physics
@@ -40,8 +36,6 @@ jumps silently. Every fault is kept in ``faults`` (time, message) for the record
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -56,12 +50,23 @@ from console import (
     RobotState,
     TaskSetup,
 )
+from teleop_mujoco.contacts import CLASSES, ContactClassifier, geom_classes
+from teleop_mujoco.scene import (
+    ARM_JOINTS,
+    FIXTURES,
+    FREE_OBJECTS,
+    SCENE,
+    TCP_SITE,
+    compile_scene,
+    home_qpos,
+    scene_path,
+    scene_problem,
+)
+from teleop_mujoco.wrench import environment_wrench
 
-SCENE = Path(__file__).resolve().parent / "assets" / "scene.xml"
-"""The bundled MJCF scene (package data)."""
+__all__ = ["ARM_JOINTS", "CLASSES", "FIXTURES", "FREE_OBJECTS", "SCENE", "TCP_SITE",
+           "KinematicBackend", "MujocoBackend", "home_qpos", "scene_problem"]
 
-ARM_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
-TCP_SITE = "tcp"
 FINGER_STROKE_M = 0.0425
 """Travel of each finger (m); the gripper opening is ``0.085 − s_left − s_right``."""
 OPENING_MAX_M = 2 * FINGER_STROKE_M
@@ -70,10 +75,6 @@ PHYSICS_DT_S = 0.002
 HOLD_TAU_S = 0.05
 """Time constant with which a holding (zero-twist) arm's reference settles on its
 measured joints (s)."""
-FREE_OBJECTS = ("cylinder", "peg")
-FIXTURES = ("hole",)
-CLASSES = ("", "robot", "object", "table", "fixture")
-"""Contact classes by code (0 = not classified); geoms are classified by name prefix."""
 CONTACT_SETS_KEPT = 4096
 """Contacting-geom lists remembered with their class pairs (then forgotten, and relearnt)."""
 
@@ -92,42 +93,6 @@ COMMON_OPTIONS = (
     Option("workspace_max", "floats", [0.85, 0.55, 0.70], "TCP workspace box, high corner in B "
            "(m)", length=3),
 )
-
-
-def _scene_path(opt: str) -> Path:
-    problem = scene_problem(opt)
-    if problem:
-        raise PluginError(f"backend scene {problem}")
-    return Path(opt).expanduser() if opt else SCENE
-
-
-def scene_problem(opt: str) -> str:
-    """Why ``opt`` (the ``scene`` option) is not a readable MJCF file ("" when it is); the
-    file is parsed as XML, not compiled."""
-    path = Path(opt).expanduser() if opt else SCENE
-    if not path.is_file():
-        return f"{str(path)!r}: no such MJCF file" + (" (a directory)" if path.is_dir() else "")
-    try:
-        root = ET.parse(path).getroot()
-    except (ET.ParseError, OSError, UnicodeDecodeError) as exc:
-        return f"{str(path)!r} is not an MJCF file (not XML: {exc})"
-    if root.tag != "mujoco":
-        return f"{str(path)!r} is not an MJCF file (its root element is <{root.tag}>, not " \
-               f"<mujoco>)"
-    return ""
-
-
-def home_qpos(path: Path) -> np.ndarray:
-    """The arm's home posture (rad): the MJCF ``<numeric name="home_q">``, read without MuJoCo."""
-    root = ET.parse(path).getroot()
-    for num in root.iter("numeric"):
-        if num.get("name") == "home_q":
-            values = np.array([float(x) for x in num.get("data", "").split()])
-            if values.shape == (len(ARM_JOINTS),) and np.all(np.isfinite(values)):
-                return values
-            break
-    raise PluginError(f"{path}: needs <custom><numeric name=\"home_q\" data=...> with the "
-                      f"{len(ARM_JOINTS)} arm joint angles")
 
 
 class _ArmBackend(RobotBackend):
@@ -158,7 +123,6 @@ class _ArmBackend(RobotBackend):
         self.faults: list[tuple[int, str]] = []
         self.t_ns = 0
         self._state: RobotState | None = None
-        self.last_ik: Any = None
 
     # ---------------------------------------------------------------- loading
     def _load(self) -> None:
@@ -167,7 +131,7 @@ class _ArmBackend(RobotBackend):
         from console import ArmKinematics, IKParams, ik_step
 
         self._ik_step = ik_step
-        self.scene = _scene_path(self.opts["scene"])
+        self.scene = scene_path(self.opts["scene"])
         try:
             self.kin = ArmKinematics.from_mjcf(self.scene, ARM_JOINTS, TCP_SITE)
             self._probe = ArmKinematics(self.kin.model, TCP_SITE)
@@ -251,7 +215,7 @@ class _ArmBackend(RobotBackend):
             return np.zeros(len(ARM_JOINTS))  # the posture task never moves a still robot
         jac = self.kin.jacobian(self.q_ref)
         try:
-            qd, self.last_ik = self._ik_step(jac, self._twist, self.q_ref, dt, self.ik_params)
+            qd, _ = self._ik_step(jac, self._twist, self.q_ref, dt, self.ik_params)
         except ValueError as exc:  # a non-finite reference or Jacobian
             return np.full(len(ARM_JOINTS), np.nan) if "finite" in str(exc) else np.zeros(
                 len(ARM_JOINTS))
@@ -275,86 +239,15 @@ class MujocoBackend(_ArmBackend):
         """Compile the scene with only ``objects`` of its task objects (None: all of them,
         which must all be there) and make every id, address and view the tick uses."""
         mujoco = self._mj
-        try:
-            spec = mujoco.MjSpec.from_file(str(self.scene))
-            for name in (*FREE_OBJECTS, *FIXTURES):
-                body = spec.body(name) if objects is not None and name not in objects else None
-                if body is not None:
-                    spec.delete(body)  # not in this task: not in the simulation at all
-            self.model = spec.compile()
-        except ValueError as exc:
-            raise PluginError(f"backend mujoco: {self.scene}: {exc}") from exc
-        m = self.model
-        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
+        m, lay = compile_scene(mujoco, self.scene, objects)
+        self.model = m
         self.data = mujoco.MjData(m)
-        obj = mujoco.mjtObj
-        self._jq = np.array([m.jnt_qposadr[mujoco.mj_name2id(m, obj.mjOBJ_JOINT, j)]
-                             for j in ARM_JOINTS])
-        self._jv = np.array([m.jnt_dofadr[mujoco.mj_name2id(m, obj.mjOBJ_JOINT, j)]
-                             for j in ARM_JOINTS])
-        if list(self._jq) != list(range(6)) or list(self._jv) != list(range(6)) or np.any(
-                m.opt.gravity[:2] != 0):
-            raise PluginError(f"backend mujoco: {self.scene}: the arm joints must come first "
-                              "(qpos and dofs 0..5) and gravity must point along -z")
-        self._arm_act = np.array([mujoco.mj_name2id(m, obj.mjOBJ_ACTUATOR, j)
-                                  for j in ARM_JOINTS])
-        self._kv_kp = -m.actuator_biasprm[self._arm_act, 2] / m.actuator_gainprm[self._arm_act, 0]
-        self._fingers_q = np.array([m.jnt_qposadr[mujoco.mj_name2id(m, obj.mjOBJ_JOINT, f)]
-                                    for f in ("left_finger", "right_finger")])
-        self._finger_act = np.array([mujoco.mj_name2id(m, obj.mjOBJ_ACTUATOR, f)
-                                     for f in ("left_finger", "right_finger")])
-        if list(self._arm_act) != list(range(6)) or list(self._finger_act) != [6, 7]:
-            raise PluginError(f"backend mujoco: {self.scene}: actuators must be the six arm "
-                              "joints, then left_finger, right_finger")
-        self._tcp = mujoco.mj_name2id(m, obj.mjOBJ_SITE, TCP_SITE)
-        self._ft = mujoco.mj_name2id(m, obj.mjOBJ_SITE, "ft")
-        self._gripper_body = mujoco.mj_name2id(m, obj.mjOBJ_BODY, "gripper")
-        ft_force = m.sensor_adr[mujoco.mj_name2id(m, obj.mjOBJ_SENSOR, "ft_force")]
-        ft_torque = m.sensor_adr[mujoco.mj_name2id(m, obj.mjOBJ_SENSOR, "ft_torque")]
-        if ft_torque != ft_force + 3:
-            raise PluginError(f"backend mujoco: {self.scene}: sensor ft_torque must follow "
-                              "ft_force")
-        self._ft_slice = slice(int(ft_force), int(ft_force) + 6)
-        acc = mujoco.mj_name2id(m, obj.mjOBJ_SENSOR, "grip_acc")
-        self._imu = mujoco.mj_name2id(m, obj.mjOBJ_SITE, "grip_imu")
-        if acc < 0 or self._imu < 0:
-            raise PluginError(f"backend mujoco: {self.scene} lacks the grip_acc accelerometer")
-        if m.sensor_adr[acc] != ft_force + 6 or not np.allclose(
-                m.site_quat[self._imu], m.site_quat[self._ft]) or m.site_bodyid[
-                self._imu] != m.site_bodyid[self._ft]:
-            raise PluginError(f"backend mujoco: {self.scene}: grip_acc must follow ft_torque and "
-                              "its site share the ft site's body and orientation")
-        self._sensor_slice = slice(int(ft_force), int(ft_force) + 9)
-        if min(self._tcp, self._ft, self._gripper_body) < 0:
-            raise PluginError(f"backend mujoco: {self.scene} lacks the tcp/ft sites or the "
-                              "gripper body")
-        codes = np.zeros(m.ngeom, dtype=np.int64)
-        for g in range(m.ngeom):
-            gname = mujoco.mj_id2name(m, obj.mjOBJ_GEOM, g) or ""
-            for code, prefix in ((1, "robot_"), (2, "object_"), (3, "table"), (4, "fixture_")):
-                if gname.startswith(prefix):
-                    codes[g] = code
-        self._geom_class = codes
-        self._geom_class_list = codes.tolist()
-        self._pairs_cache: dict[int, frozenset[tuple[str, str]]] = {}
-        self._contacts_seen: dict[bytes, frozenset[tuple[str, str]]] = {}  # by geom ids
+        self._arm_act, self._kv_kp, self._finger_act = lay.arm_act, lay.kv_kp, lay.finger_act
+        self._jq = np.arange(len(ARM_JOINTS))  # the layout check puts the arm first
+        self._tcp, self._ft, self._gripper_body = lay.tcp, lay.ft, lay.gripper_body
+        self._classifier = ContactClassifier(geom_classes(mujoco, m))
         # the task objects in the simulation: free bodies and the mocap fixture
-        self._built = frozenset((*FREE_OBJECTS, *FIXTURES) if objects is None else objects)
-        self._bodies: dict[str, dict[str, Any]] = {}
-        for name in (*FREE_OBJECTS, *FIXTURES):
-            if name not in self._built:
-                continue
-            b = mujoco.mj_name2id(m, obj.mjOBJ_BODY, name)
-            if b < 0:
-                raise PluginError(f"backend mujoco: {self.scene} has no body {name!r}")
-            entry: dict[str, Any] = {}
-            if name in FREE_OBJECTS:
-                jnt = m.body_jntadr[b]
-                entry["qadr"] = m.jnt_qposadr[jnt]
-                entry["vadr"] = m.jnt_dofadr[jnt]
-            else:
-                entry["mocap"] = m.body_mocapid[b]
-            self._bodies[name] = entry
+        self._built, self._bodies = lay.built, lay.bodies
         # name, its pose's view into qpos (free bodies) or its mocap id (fixtures)
         self._object_reads: tuple[tuple[str, np.ndarray | None, int], ...] = ()
         # the last good positions and activations (a fault restores them at rest)
@@ -362,20 +255,17 @@ class MujocoBackend(_ArmBackend):
         self._good_act = np.zeros(m.na) if m.na else None
         self._jac_full = np.zeros((6, m.nv))  # rows [ω, v]
         self._jac_rows = (self._jac_full[3:], self._jac_full[:3])  # mj_jacSite's jacp, jacr
-        f_left, f_right = (int(a) for a in self._fingers_q)
-        if f_right != f_left + 1:
-            raise PluginError(f"backend mujoco: {self.scene}: the right_finger joint must "
-                              "follow left_finger in qpos")
+        f_left = int(lay.fingers_q[0])
         d = self.data  # views into MjData, made once (each attribute access makes a new one)
         self._finger_q = d.qpos[f_left:f_left + 2]
         self._warn_view = d.warning.number
-        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
+        self._qpos, self._ctrl = d.qpos, d.ctrl
         self._q_arm, self._qd_arm = d.qpos[:6], d.qvel[:6]
         self._jac_arm = self._jac_full[:, :6]
         self._tcp_pos, self._tcp_rot = d.site_xpos[self._tcp], d.site_xmat[self._tcp].reshape(3, 3)
         self._ft_pos, self._ft_rot_t = d.site_xpos[self._ft], d.site_xmat[self._ft].reshape(3, 3).T
         self._eef_base = np.eye(4)
-        self._ft_read = d.sensordata[self._sensor_slice].reshape(3, 3)
+        self._ft_read = d.sensordata[lay.sensor_slice].reshape(3, 3)
         self._grip_com = d.subtree_com[self._gripper_body]
         self._note_warnings()
         self._grip_ref = 0.0
@@ -556,14 +446,8 @@ class MujocoBackend(_ArmBackend):
         eef[:3, 3] = self._tcp_pos
         # both sites sit on the gripper body with its orientation: one rotation to B turns
         # the force and torque (wrist on tool) and the accelerometer's a - g (rows of S)
-        (sfx, sfy, sfz), (stx, sty, stz), (ax, ay, az) = (
-            self._ft_read.dot(self._ft_rot_t)).tolist()
-        mg = self.m_grip
-        fx, fy, fz = mg * ax, mg * ay, mg * az  # m (a - g) of the gripper
-        rx, ry, rz = (self._grip_com - self._ft_pos).tolist()
-        f_env = np.array([fx - sfx, fy - sfy, fz - sfz])
-        t_env = np.array([ry * fz - rz * fy - stx, rz * fx - rx * fz - sty,
-                          rx * fy - ry * fx - stz])
+        f_env, t_env = environment_wrench(self._ft_read.dot(self._ft_rot_t), self.m_grip,
+                                          self._grip_com - self._ft_pos)
         objects = {}
         for name, pose, mocap in self._object_reads:
             if pose is not None:
@@ -583,25 +467,7 @@ class MujocoBackend(_ArmBackend):
         d = self.data
         if d.ncon == 0:
             return frozenset()
-        geoms = d.contact.geom  # (ncon, 2) geom ids
-        raw = geoms.tobytes()  # the same contacting geoms give the same classes
-        out = self._contacts_seen.get(raw)
-        if out is None:
-            cls = self._geom_class_list
-            key = 0
-            for g1, g2 in geoms.tolist():
-                c1, c2 = cls[g1], cls[g2]
-                if c1 and c2:
-                    key |= 1 << (c1 * 8 + c2 if c1 <= c2 else c2 * 8 + c1)
-            out = self._pairs_cache.get(key)
-            if out is None:
-                out = frozenset((CLASSES[c // 8], CLASSES[c % 8]) for c in range(64)
-                                if key >> c & 1)
-                self._pairs_cache[key] = out
-            if len(self._contacts_seen) >= CONTACT_SETS_KEPT:
-                self._contacts_seen.clear()
-            self._contacts_seen[raw] = out
-        return out
+        return self._classifier.classify(d.contact.geom, CONTACT_SETS_KEPT)
 
 
 class KinematicBackend(_ArmBackend):
