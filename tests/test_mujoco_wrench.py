@@ -4,7 +4,6 @@ sensor readings made from a known environment wrench give that wrench back."""
 from __future__ import annotations
 
 import numpy as np
-
 from teleop_mujoco.wrench import environment_wrench
 
 G = np.array([0.0, 0.0, -9.81])
