@@ -40,6 +40,7 @@ passed in.
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,6 +66,21 @@ GESTURES: dict[int, tuple[str, str]] = {
 GESTURE_NAMES: dict[int, str] = {k: v[0] for k, v in GESTURES.items()}
 REST = 0
 """Label of the relaxed, non-gesture hand."""
+
+
+class Gesture(enum.IntEnum):
+    """The gesture ids of ``GESTURES`` by name (Table 1); each is its int label."""
+
+    TASK_START = 1
+    TASK_STOP = 2
+    CLUTCH = 3
+    START_REPRODUCTION = 4
+    COARSE = 5
+    FINE = 6
+    SINGLE_AXIS = 7
+    OPEN_GRIPPER = 8
+    CLOSE_GRIPPER = 9
+    ROTATION = 10
 
 # Bone lengths as fractions of hand length: metacarpal, proximal, intermediate, distal.
 _BONE_FRACTIONS = np.array([

@@ -14,11 +14,7 @@ When the palm would leave a comfortable part of the sensor's range the operator
 clutches, re-centres its hand and clutches again. Contact force (felt through the
 vibrotactile feedback, shown on the console) makes it back off along the force.
 
-Task logic (``TaskPlanner``): approach above the object in COARSE, FINE near it,
-single-axis descent, close the gripper, lift and carry in COARSE, lower with FINE and
-single axis, open, retreat. The geometry comes from the task's view: ``targets`` named
-``grasp`` / ``place`` (TCP positions in ``B``) when the task gives them, else the first
-object's position and the first goal's centre.
+Task logic: ``planner.TaskPlanner`` (what to aim at, in which mode, which gripper gesture).
 
 Everything is computed from the frame times and the seeded generator: deterministic.
 """
@@ -30,8 +26,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from console import Mode
 from teleop_leap import hand as H
+from teleop_leap.hand import Gesture
+from teleop_leap.planner import Plan, TaskPlanner
 from teleop_leap.protocol import Hand, HandFrame
+
+__all__ = ["OperatorParams", "Plan", "Seen", "SimOperator", "TaskPlanner"]
 
 R_BL_DEFAULT = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 PALM_HOME = np.array([0.0, 0.22, 0.0])
@@ -40,7 +41,11 @@ BOX_LO = np.array([-0.10, 0.12, -0.09])
 BOX_HI = np.array([0.10, 0.34, 0.09])
 """The comfortable part of the sensor's range (m, ``L``); leaving it means clutching."""
 LEFT_PALM = np.array([-0.05, 0.25, 0.02])
-MOTION_MODES = ("COARSE", "FINE", "SINGLE_AXIS", "ROTATION")
+MOTION_MODES = frozenset({Mode.COARSE, Mode.FINE, Mode.SINGLE_AXIS, Mode.ROTATION})
+TRACKED_MODES = frozenset({Mode.COARSE, Mode.FINE, Mode.SINGLE_AXIS})
+"""Modes in which the operator's hand motion moves the EEF (its internal model)."""
+GESTURE_HOLD_MAX_S = 2.5
+"""A gesture that has not taken effect by then is relaxed and tried again (s)."""
 
 
 @dataclass
@@ -77,7 +82,7 @@ class Seen:
     t_ns: int
     eef: np.ndarray
     gripper: float
-    mode: str
+    mode: Mode
     s: float
     force: np.ndarray
     grasped: bool
@@ -137,8 +142,10 @@ class SimOperator:
         style = H.person(params.hand_length_m, rng)
         rest = H.formed_pose(style, H.REST, rng)
         self.left = LeftHand(style, rest, rest)
-        self.right_shape = H.hand_shape(params.hand_length_m, "right", rng)
-        self.right_flex = H.formed_pose(style, H.REST, rng)
+        # the right hand's shape and flexion are drawn and not used (only its palm is
+        # tracked): the draws keep every seed's later ones where they were
+        H.hand_shape(params.hand_length_m, "right", rng)
+        H.formed_pose(style, H.REST, rng)
         self.palm = PALM_HOME.copy()
         self.vel = np.zeros(3)
         self.noise_v = np.zeros(3)
@@ -149,11 +156,13 @@ class SimOperator:
         self.planner = TaskPlanner(params)
         self.gesture: int = 0
         self.gesture_t0 = 0.0
-        self.gesture_goal: str = ""
+        self.gesture_goal: Mode | str = ""
+        """What shows a gesture took: a mode, ``"gripper:open"`` / ``"gripper:closed"``,
+        or ``"held"`` (the single-axis gesture, held while wanted)."""
         self.clutching = False
         self.recentre: np.ndarray | None = None
         self.aim: np.ndarray | None = None
-        self.resume_mode = "COARSE"
+        self.resume_mode = Mode.COARSE
         self.intended: list[tuple[float, int]] = []
         """(time s, gesture) of every gesture the operator meant to make."""
         self.idle_goal = LEFT_PALM.copy()
@@ -169,7 +178,7 @@ class SimOperator:
         self.clutching = False
         self.recentre = None
         self.aim = None
-        self.resume_mode = "COARSE"
+        self.resume_mode = Mode.COARSE
 
     # ------------------------------------------------------------------ perception
     def see(self, t_ns: int, seen: Seen) -> None:
@@ -263,7 +272,7 @@ class SimOperator:
             pred += dr
         return pred
 
-    def _start_gesture(self, label: int, t: float, goal: str) -> None:
+    def _start_gesture(self, label: int, t: float, goal: Mode | str) -> None:
         self.intended.append((t, label))
         self.left.form(label, t, self.rng)
         self.gesture = label
@@ -281,15 +290,15 @@ class SimOperator:
         if held < self.p.hold_s + 0.3:
             return False
         ok = True
-        if g.startswith("mode:"):
-            ok = v.mode == g[5:]
+        if isinstance(g, Mode):
+            ok = v.mode is g
         elif g == "gripper:closed":
             ok = v.grasped or v.gripper < 0.07
         elif g == "gripper:open":
             ok = v.gripper > 0.075
-        if ok and g.startswith("gripper:"):
+        if ok and g in ("gripper:closed", "gripper:open"):
             self.planner.done_gestures.add(self.gesture)
-        return ok or held > 2.5  # it did not take: relax and try again
+        return ok or held > GESTURE_HOLD_MAX_S  # it did not take: relax and try again
 
     def _decide(self, t: float, t_ns: int, v: Seen) -> np.ndarray:
         p = self.p
@@ -298,51 +307,53 @@ class SimOperator:
         self.aim = plan.target
         mode = v.mode
         # a gesture under way: keep forming / holding it, hands still otherwise
-        if self.gesture and self.gesture != 7:
+        single = Gesture.SINGLE_AXIS
+        if self.gesture and self.gesture != single:
             if self._gesture_done(t, v):
                 self._relax(t)
             return self._record(t_ns, np.zeros(3), v)
-        if self.gesture == 7 and (plan.mode != "SINGLE_AXIS" or mode not in (
-                "SINGLE_AXIS", "FINE") or self.clutching or plan.gesture):
+        if self.gesture == single and (plan.mode is not Mode.SINGLE_AXIS or mode not in (
+                Mode.SINGLE_AXIS, Mode.FINE) or self.clutching or plan.gesture):
             self._relax(t)  # releasing the held gesture: SINGLE_AXIS_RELEASED
             return self._record(t_ns, np.zeros(3), v)
-        if not self.left.settled(t) and self.gesture != 7:
+        if not self.left.settled(t) and self.gesture != single:
             return self._record(t_ns, np.zeros(3), v)
-        if mode == "STANDBY" and v.safety not in ("FORCE_STOP", "ESTOP", "PLUGIN_FAULT"):
+        if mode is Mode.STANDBY and v.safety not in ("FORCE_STOP", "ESTOP", "PLUGIN_FAULT"):
             if plan.active:
-                self._start_gesture(1, t, "mode:COARSE")
+                self._start_gesture(Gesture.TASK_START, t, Mode.COARSE)
             return self._record(t_ns, np.zeros(3), v)
-        if mode == "REPRODUCTION":
+        if mode is Mode.REPRODUCTION:
             return self._record(t_ns, np.zeros(3), v)
         # clutching: re-centre the palm while the robot is held
-        if mode == "CLUTCH":
+        if mode is Mode.CLUTCH:
             if self.clutching and self.recentre is not None:
                 err = self.recentre - self.palm
                 if np.linalg.norm(err) < 0.01:
                     self.clutching = False
-                    self._start_gesture(3, t, "mode:" + self.resume_mode)
+                    self._start_gesture(Gesture.CLUTCH, t, self.resume_mode)
                     return self._record(t_ns, np.zeros(3), v)
                 vel = 3.0 * err
                 n = float(np.linalg.norm(vel))
                 return self._record(t_ns, vel * min(1.0, p.max_hand_speed / max(n, 1e-9)),
                                     v, moving=False)
-            self._start_gesture(3, t, "mode:" + self.resume_mode)
+            self._start_gesture(Gesture.CLUTCH, t, self.resume_mode)
             return self._record(t_ns, np.zeros(3), v)
         if plan.gesture:
-            goal = {8: "gripper:open", 9: "gripper:closed"}.get(plan.gesture, "")
+            goal = {Gesture.OPEN_GRIPPER: "gripper:open",
+                    Gesture.CLOSE_GRIPPER: "gripper:closed"}.get(plan.gesture, "")
             self._start_gesture(plan.gesture, t, goal)
             return self._record(t_ns, np.zeros(3), v)
         want = plan.mode
-        if want == "COARSE" and mode != "COARSE":
-            self._start_gesture(5, t, "mode:COARSE")
+        if want is Mode.COARSE and mode is not Mode.COARSE:
+            self._start_gesture(Gesture.COARSE, t, Mode.COARSE)
             return self._record(t_ns, np.zeros(3), v)
-        if want in ("FINE", "SINGLE_AXIS") and mode == "COARSE":
-            self._start_gesture(6, t, "mode:FINE")
+        if want in (Mode.FINE, Mode.SINGLE_AXIS) and mode is Mode.COARSE:
+            self._start_gesture(Gesture.FINE, t, Mode.FINE)
             return self._record(t_ns, np.zeros(3), v)
-        if want == "SINGLE_AXIS" and mode == "FINE" and self.gesture != 7:
-            self._start_gesture(7, t, "held")
+        if want is Mode.SINGLE_AXIS and mode is Mode.FINE and self.gesture != single:
+            self._start_gesture(single, t, "held")
             return self._record(t_ns, np.zeros(3), v)
-        if want == "SINGLE_AXIS" and mode != "SINGLE_AXIS":
+        if want is Mode.SINGLE_AXIS and mode is not Mode.SINGLE_AXIS:
             return self._record(t_ns, np.zeros(3), v)  # waiting for the mode to show
         if plan.target is None or mode not in MOTION_MODES:
             return self._record(t_ns, np.zeros(3), v)
@@ -357,7 +368,7 @@ class SimOperator:
         if plan.hold:
             vel_b = np.zeros(3)
         vel_l = self.R.T @ vel_b / s
-        if mode == "SINGLE_AXIS":
+        if mode is Mode.SINGLE_AXIS:
             k = int(np.argmax(np.abs(vel_l)))
             only = np.zeros(3)
             only[k] = vel_l[k]
@@ -367,20 +378,20 @@ class SimOperator:
         if np.any(ahead < BOX_LO) or np.any(ahead > BOX_HI):
             if np.linalg.norm(vel_l) > 1e-4:
                 self.clutching = True
-                self.resume_mode = "FINE" if mode == "SINGLE_AXIS" else mode
+                self.resume_mode = Mode.FINE if mode is Mode.SINGLE_AXIS else mode
                 d = vel_l / np.linalg.norm(vel_l)
                 self.recentre = np.clip(PALM_HOME - 0.07 * d, BOX_LO + 0.01, BOX_HI - 0.01)
-                self._start_gesture(3, t, "mode:CLUTCH")
+                self._start_gesture(Gesture.CLUTCH, t, Mode.CLUTCH)
                 return self._record(t_ns, np.zeros(3), v)
         return self._record(t_ns, vel_l, v)
 
     def _record(self, t_ns: int, vel_l: np.ndarray, v: Seen, moving: bool = True
                 ) -> np.ndarray:
         """Remember the EEF motion this hand motion will cause (the internal model)."""
-        if moving and v.mode in ("COARSE", "FINE", "SINGLE_AXIS"):
+        if moving and v.mode in TRACKED_MODES:
             dt = 1.0 / 110.0
             dl = vel_l * dt
-            if v.mode == "SINGLE_AXIS":
+            if v.mode is Mode.SINGLE_AXIS:
                 k = int(np.argmax(np.abs(dl)))
                 only = np.zeros(3)
                 only[k] = dl[k]
@@ -389,155 +400,3 @@ class SimOperator:
             if len(self.history) > 1000:  # no new view for a long time: forget the oldest
                 self.history.popleft()
         return vel_l
-
-
-@dataclass
-class Plan:
-    """The planner's wish for this frame."""
-
-    target: np.ndarray | None
-    mode: str = "COARSE"
-    gesture: int = 0
-    hold: bool = False
-    active: bool = True
-
-
-class TaskPlanner:
-    """Subgoals of pick-and-place / peg-in-hole / reach from what the operator sees.
-
-    Geometry a person judges by eye: the object rests with its centre at ``z_rest`` (so
-    its top is at ``2 z_rest``) and is grasped 25 mm below its top; a goal named ``goal``
-    (or ``hole``, whose ``z`` is the block's top) is where it goes; a task with targets
-    but no object (``reach``) is a point to bring the TCP to.
-    """
-
-    def __init__(self, params: OperatorParams) -> None:
-        self.p = params
-        self.stage = "open"
-        self.t_stage = 0.0
-        self.z_rest: float | None = None
-        self.offset = np.zeros(2)
-        self.backoff_until = 0.0
-        self.backoff_dir = np.zeros(3)
-        self.backoffs = 0
-        self.done_gestures: set[int] = set()
-
-    def _to(self, stage: str, t: float) -> None:
-        self.stage, self.t_stage = stage, t
-
-    def _move(self, target: np.ndarray, pred: np.ndarray, tol: float, fine_radius: float,
-              lateral_tol: float = 0.0015) -> tuple[Plan, bool]:
-        err = target - pred
-        dist = float(np.linalg.norm(err))
-        lateral = float(np.linalg.norm(err[:2]))
-        if dist > fine_radius:
-            mode = "COARSE"
-        elif lateral < lateral_tol and abs(err[2]) > 0.002:
-            mode = "SINGLE_AXIS"
-        else:
-            mode = "FINE"
-        return Plan(target, mode), dist < tol
-
-    def step(self, t: float, v: Seen, pred: np.ndarray) -> Plan:
-        """This frame's plan."""
-        goal = v.goals.get("goal", v.goals.get("hole"))
-        if not v.objects:
-            if v.targets:
-                target = np.asarray(next(iter(v.targets.values())), float)[:3]
-                plan, _ = self._move(target, pred, 0.001, self.p.fine_radius_m)
-                return plan
-            return Plan(None, active=False)
-        name, obj = next(iter(v.objects.items()))
-        obj = np.asarray(obj, float)[:3]
-        if self.z_rest is None:
-            self.z_rest = float(obj[2])
-        peg = goal is not None and "hole" in v.goals
-        grasp_z = 2.0 * self.z_rest - 0.025
-        hover = grasp_z + 0.07
-        carry_z = max(hover, 0.20)
-        fn = float(np.linalg.norm(v.force))
-        if fn > self.p.react_force_n and t > self.backoff_until and self.stage not in (
-                "close", "release"):
-            # felt contact (vibration, force bars): back off along the force a moment
-            self.backoff_until = t + 0.4
-            self.backoff_dir = v.force / fn
-            self.backoffs += 1
-            if self.stage == "insert":
-                self._to("lower", t)
-        if t < self.backoff_until:
-            return Plan(pred + 0.004 * self.backoff_dir, "FINE")
-        st = self.stage
-        if st == "open":
-            if v.gripper > 0.075 or 8 in self.done_gestures:
-                self._to("approach", t)
-                return self.step(t, v, pred)
-            return Plan(pred, "COARSE", gesture=8 if v.mode != "STANDBY" else 0, hold=True)
-        if st == "approach":
-            plan, ok = self._move(np.array([*obj[:2], hover]), pred, 0.003, 0.0)
-            if ok:
-                self._to("descend", t)
-            return plan
-        if st == "descend":
-            plan, ok = self._move(np.array([*obj[:2], grasp_z]), pred, 0.0015, 0.010)
-            if ok:
-                self.done_gestures.discard(9)
-                self._to("close", t)
-            return plan
-        if st == "close":
-            if 9 in self.done_gestures or v.grasped:
-                if v.grasped or t - self.t_stage > 3.0:
-                    self.offset = v.eef[:2] - obj[:2]
-                    self._to("lift", t)
-                return Plan(pred, "FINE", hold=True)
-            return Plan(pred, "FINE", gesture=9, hold=True)
-        if goal is None:
-            return Plan(pred, "COARSE", hold=True)
-        goal = np.asarray(goal, float)
-        if st == "lift":
-            plan, ok = self._move(np.array([*pred[:2], carry_z]), pred, 0.006, 0.0)
-            if ok:
-                self._to("carry", t)
-            return plan
-        if v.grasped:
-            self.offset = v.eef[:2] - obj[:2]  # follow any slip in the hand
-        xy = goal[:2] + self.offset
-        if st == "carry":
-            plan, ok = self._move(np.array([*xy, carry_z]), pred, 0.003, 0.0)
-            if ok:
-                self._to("lower" if peg else "place", t)
-            return plan
-        # height of the object above its rest height; targets from the same (seen) instant
-        bottom = float(obj[2]) - self.z_rest
-        if st == "lower":  # peg: its bottom 4 mm above the hole's mouth, aligned
-            z = v.eef[2] + (float(goal[2]) + 0.004) - bottom
-            plan, ok = self._move(np.array([*xy, z]), pred, 0.0006, 0.010, lateral_tol=0.0004)
-            if ok:
-                self._to("insert", t)
-            return plan
-        if st == "insert":
-            mouth = float(goal[2])
-            if bottom > mouth - 0.004:  # the tip is not in yet: fine, single axis, down
-                return Plan(np.array([*xy, pred[2] - 0.01]), "SINGLE_AXIS")
-            # the walls guide the peg now: push it home in COARSE, slowing as it arrives
-            target = np.array([*xy, v.eef[2] - (bottom - (mouth - 0.034))])
-            plan, _ = self._move(target, pred, 0.0, 0.0)
-            return plan
-        if st == "place":
-            target = np.array([*xy, v.eef[2] - (bottom - 0.002)])
-            plan, ok = self._move(target, pred, 0.0015, 0.010)
-            if abs(bottom - 0.002) < 0.0015:
-                self.done_gestures.discard(8)
-                self._to("release", t)
-            return plan
-        if st == "release":
-            if 8 in self.done_gestures:
-                if t - self.t_stage > 0.8:
-                    self._to("retreat", t)
-                return Plan(pred, "FINE", hold=True)
-            return Plan(pred, "FINE", gesture=8, hold=True)
-        if st == "retreat":
-            plan, ok = self._move(np.array([*pred[:2], carry_z]), pred, 0.01, 0.0)
-            if ok:
-                self._to("done", t)
-            return plan
-        return Plan(pred, "COARSE", hold=True)

@@ -35,22 +35,23 @@ import numpy as np
 from console import GestureReading, ModeEvent, Sample, SampleBounds, quat_from_matrix
 from teleop_leap.features import bending_angles
 from teleop_leap.gestures import GestureClassifier
+from teleop_leap.hand import Gesture
 from teleop_leap.protocol import HandFrame
 
 GESTURE_EVENTS: dict[int, ModeEvent] = {
-    1: ModeEvent.START,
-    2: ModeEvent.STOP,
-    3: ModeEvent.CLUTCH,
-    4: ModeEvent.REPRODUCE,
-    5: ModeEvent.COARSE,
-    6: ModeEvent.FINE,
-    7: ModeEvent.SINGLE_AXIS_HELD,
-    8: ModeEvent.GRIPPER_OPEN,
-    9: ModeEvent.GRIPPER_CLOSE,
-    10: ModeEvent.ROTATION,
+    Gesture.TASK_START: ModeEvent.START,
+    Gesture.TASK_STOP: ModeEvent.STOP,
+    Gesture.CLUTCH: ModeEvent.CLUTCH,
+    Gesture.START_REPRODUCTION: ModeEvent.REPRODUCE,
+    Gesture.COARSE: ModeEvent.COARSE,
+    Gesture.FINE: ModeEvent.FINE,
+    Gesture.SINGLE_AXIS: ModeEvent.SINGLE_AXIS_HELD,
+    Gesture.OPEN_GRIPPER: ModeEvent.GRIPPER_OPEN,
+    Gesture.CLOSE_GRIPPER: ModeEvent.GRIPPER_CLOSE,
+    Gesture.ROTATION: ModeEvent.ROTATION,
 }
 """Gesture id (Table 1) -> the mode event it triggers."""
-HELD_RELEASE: dict[int, ModeEvent] = {7: ModeEvent.SINGLE_AXIS_RELEASED}
+HELD_RELEASE: dict[int, ModeEvent] = {Gesture.SINGLE_AXIS: ModeEvent.SINGLE_AXIS_RELEASED}
 """Held gestures and the event their release triggers."""
 EVENT_GESTURES: dict[ModeEvent, int] = {v: k for k, v in GESTURE_EVENTS.items()}
 

@@ -25,6 +25,7 @@ import numpy as np
 from console import (
     DeviceError,
     InputSource,
+    Mode,
     Option,
     RobotState,
     Sample,
@@ -181,7 +182,7 @@ class LeapSimSource(_HandsSource):
         scales = dict(view.scales)
         safety = getattr(view.safety, "name", str(view.safety))
         return Seen(
-            now_ns, np.asarray(view.eef, float).copy(), float(view.gripper), str(view.mode),
+            now_ns, np.asarray(view.eef, float).copy(), float(view.gripper), Mode(view.mode),
             float(scales.get("s", 1.0)), np.asarray(view.force, float).copy(),
             bool(view.grasped), {k: np.asarray(v, float) for k, v in view.objects.items()},
             {k: np.asarray(v, float) for k, v in view.goals.items()},
