@@ -125,12 +125,13 @@ def circle_ratios(eps_a: float, eps_l: float, seed: int = 0, laps: int = 2,
     try:
         for k in range(limit):
             session.tick(k * session.period_ns)
-            drawing = src._stage == "task" and src._p0 is not None and \
-                src._script_t <= src.opts["circle_period_s"] * laps
+            op, circle = src.op, src.op.behaviour  # the operator and its circle planner
+            drawing = op.stage == "task" and circle.p0 is not None and \
+                circle.script_t <= src.opts["circle_period_s"] * laps
             if drawing and k % max(1, int(round(0.01 / session.period_s))) == 0:
                 eef.append(session.state.position.copy())
                 hand.append(np.asarray(src.last_sample.values["truth"]).copy())
-            if src._stage == "task" and src._script_t > src.opts["circle_period_s"] * laps + 0.5:
+            if op.stage == "task" and circle.script_t > src.opts["circle_period_s"] * laps + 0.5:
                 break
     finally:
         session.close()

@@ -1,4 +1,4 @@
-"""The simulated IMU-CWR operator's decisions (pure NumPy; ``sources.ImuSimSource`` runs it).
+"""The simulated IMU-CWR operator's decisions (pure NumPy; ``sim.SimOperator`` runs them).
 
 A person with a real-length right arm who has learned the scheme: to move the EEF at
 ``u = [ω, v]`` they pick joint rates θ̇ through their internal model of the map
