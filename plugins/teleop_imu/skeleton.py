@@ -16,7 +16,8 @@ Screw axes ``S_i = (ω_i, v_i)``, ``v_i = -ω_i × q_i``::
     5  (0,0,-1)   (0,0,-l1)    (0,0,0)       forearm pronation
 
 Because axes 1–3 meet at the shoulder and axes 4–5 at the elbow, the product of
-exponentials collapses to closed form:
+exponentials (``console.product_of_exponentials``, which the tests hold it to) collapses to
+closed form:
 ``R_arm = Rz(θ1) Ry(θ2) Rx(θ3)``, ``R_hand = R_arm Ry(θ4) Rz(-θ5)``,
 ``p_elbow = R_arm (0, 0, -l1)``, ``p_hand = p_elbow + R_arm Ry(θ4) (0, 0, -l2)``.
 """
@@ -24,6 +25,8 @@ exponentials collapses to closed form:
 from __future__ import annotations
 
 import numpy as np
+
+from console import adjoint
 
 SCREW_AXES_UNIT = np.array([
     [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
@@ -123,13 +126,10 @@ def body_jacobian(theta: np.ndarray, l1: float = 1.0, l2: float = 1.0) -> np.nda
     ``B3 = (e_x, (0, l1+l2, 0))``, ``B4 = (e_y, (-l2, 0, 0))``, ``B5 = (-e_z, 0)``.
     """
     t = fk(theta, l1, l2)
-    js = space_jacobian(theta, l1, l2)
-    rt, p = t[:3, :3].T, t[:3, 3]
-    w, v = js[:3], js[3:]
-    jb = np.empty((6, 5))
-    jb[:3] = rt @ w
-    jb[3:] = rt @ (v - np.cross(p, w, axis=0))
-    return jb
+    rt = t[:3, :3].T
+    t_inv = np.eye(4)
+    t_inv[:3, :3], t_inv[:3, 3] = rt, -rt @ t[:3, 3]
+    return adjoint(t_inv) @ space_jacobian(theta, l1, l2)
 
 
 def spatial_twist(theta: np.ndarray, theta_dot: np.ndarray, l1: float = 1.0,
