@@ -26,7 +26,8 @@ _EXPORTS = {
     "console.ik": ("ArmKinematics", "IKParams", "ik_step"),
     "console.kinematics.se3": ("SE3", "SO3", "adjoint", "exp_se3", "exp_so3", "log_se3",
                                "log_so3", "matrix_from_quat", "product_of_exponentials",
-                               "quat_from_matrix", "quat_multiply", "rotation_about", "skew",
+                               "quat_from_matrix", "quat_multiply", "rotation_about",
+                               "rotation_angle", "skew",
                                "poe_space_jacobian"),
 }
 _MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}

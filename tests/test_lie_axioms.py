@@ -17,6 +17,7 @@ from console import (
     poe_space_jacobian,
     product_of_exponentials,
     quat_multiply,
+    rotation_angle,
     skew,
 )
 
@@ -128,3 +129,11 @@ def test_poe_jacobian_is_the_derivative_of_poe():
     np.testing.assert_allclose(twist_hat[:3, :3], skew(V[:3]), atol=1e-7)
     np.testing.assert_allclose(twist_hat[:3, 3], V[3:], atol=1e-7)
     np.testing.assert_allclose(exp_so3(np.zeros(3)), np.eye(3))
+
+
+def test_rotation_angle_is_the_norm_of_scipys_rotation_vector():
+    rots = Rotation.concatenate([Rotation.random(300, random_state=RNG), Rotation.identity(),
+                                 Rotation.from_rotvec([[np.pi, 0.0, 0.0]])])
+    angles = rotation_angle(rots.as_matrix())  # vectorised
+    np.testing.assert_allclose(angles, np.linalg.norm(rots.as_rotvec(), axis=1), atol=1e-7)
+    assert float(rotation_angle(np.eye(3))) == 0.0

@@ -81,6 +81,13 @@ def log_so3(R: np.ndarray) -> np.ndarray:
     return v * (2.0 * math.atan2(s, q[0]) / s)
 
 
+def rotation_angle(R: np.ndarray) -> np.ndarray:
+    """Rotation angles θ ∈ [0, π] (rad) of rotation matrices, (…, 3, 3) → (…):
+    ``cos θ = (tr R − 1) / 2``."""
+    R = np.asarray(R, dtype=float)
+    return np.arccos(np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0))
+
+
 def rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
     """The rotation by ``angle`` (rad) about ``axis`` (any non-zero length)."""
     k = np.asarray(axis, dtype=float)

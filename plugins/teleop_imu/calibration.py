@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from console import CalibrationError, log_so3, matrix_from_quat
+from console import CalibrationError, log_so3, matrix_from_quat, rotation_angle
 
 SENSOR_LABELS = ("pelvis", "upper-arm", "forearm")
 
@@ -144,7 +144,7 @@ def calibrate(stand_quat: np.ndarray, stand_gyro: np.ndarray, stoop_quat: np.nda
     spread = 0.0
     for i in range(3):
         rel = np.einsum("ji,njk->nik", means[i], r_stand[:, i])
-        ang = np.degrees(np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+        ang = np.degrees(rotation_angle(rel))
         worst = float(ang.max())
         spread = max(spread, worst)
         if worst > still_deg:
@@ -177,7 +177,7 @@ def calibrate(stand_quat: np.ndarray, stand_gyro: np.ndarray, stoop_quat: np.nda
     # stoop: pelvis rotation axis
     r_pelvis = matrix_from_quat(stoop_quat[:, 0])
     rel = r_pelvis @ means[0].T
-    angles = np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1))
+    angles = rotation_angle(rel)
     k = int(np.argmax(angles))
     stoop = math.degrees(float(angles[k]))
     if stoop < min_stoop_deg:

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from console import matrix_from_quat
+from console import matrix_from_quat, rotation_angle
 
 SENSORS = ("pelvis", "upper_arm", "forearm")
 """Sensor order in every (3, ...) array of this package."""
@@ -28,8 +28,7 @@ SENSORS = ("pelvis", "upper_arm", "forearm")
 
 def rot_angle(r: np.ndarray) -> float:
     """Rotation angle of a rotation matrix (rad, in [0, π])."""
-    c = (np.trace(r) - 1.0) / 2.0
-    return math.acos(max(-1.0, min(1.0, float(c))))
+    return float(rotation_angle(r))
 
 
 def yaw_rotation(psi: float) -> np.ndarray:
