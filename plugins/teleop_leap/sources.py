@@ -25,6 +25,7 @@ import numpy as np
 from console import (
     DeviceError,
     InputSource,
+    Mode,
     Option,
     RobotState,
     Sample,
@@ -181,7 +182,7 @@ class LeapSimSource(_HandsSource):
         scales = dict(view.scales)
         safety = getattr(view.safety, "name", str(view.safety))
         return Seen(
-            now_ns, np.asarray(view.eef, float).copy(), float(view.gripper), str(view.mode),
+            now_ns, np.asarray(view.eef, float).copy(), float(view.gripper), Mode(view.mode),
             float(scales.get("s", 1.0)), np.asarray(view.force, float).copy(),
             bool(view.grasped), {k: np.asarray(v, float) for k, v in view.objects.items()},
             {k: np.asarray(v, float) for k, v in view.goals.items()},
@@ -262,12 +263,10 @@ class LeapWsSource(_HandsSource):
         self._load()
         self._lock = threading.Lock()
         self._newest: HandFrame | None = None
-        self._newest_mono = 0.0
         self._received = 0
         self._taken = 0
         self._bad = 0
         self._connected = False
-        self._version: int | None = None
         self._stop = threading.Event()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._last_frame_mono = time.monotonic()
@@ -330,15 +329,10 @@ class LeapWsSource(_HandsSource):
                 self._bad += 1
             self._error = f"bad frame: {exc}"[:200]
             return
-        if frame is None:
-            try:
-                self._version = int(json.loads(msg).get("version"))
-            except (ValueError, TypeError, AttributeError):
-                self._version = None
+        if frame is None:  # the service's version message: nothing to take
             return
         with self._lock:
             self._newest = frame
-            self._newest_mono = time.monotonic()
             self._received += 1
 
     # ---------------------------------------------------------------- engine side
