@@ -17,6 +17,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import os
+import sys
 import time
 from datetime import datetime
 from pathlib import Path
@@ -37,6 +38,10 @@ from console.types import LATCHING, Snapshot
 
 UI_NICENESS = 5
 """How far the dashboard lowers its own CPU priority below the engine process's."""
+TERMINAL_CHECK_S = 0.25
+"""How often the console checks that its terminal is still there (s)."""
+HANGUP_EXIT = 129
+"""Exit code after the terminal hung up (128 + SIGHUP, as a shell reports it)."""
 
 _EPS_A = Binding.Group("eps_a", compact=True)
 _EPS_L = Binding.Group("eps_l", compact=True)
@@ -107,6 +112,7 @@ class TeleopApp(App[int]):
         self.started_at = time.monotonic()
         self.first_snapshot_s: float | None = None
         self.polls = 0
+        self._terminal_fd: int | None = None
         """Dashboard refreshes so far (one per poll of the engine)."""
         self.dashboard = Dashboard(id="dashboard")
         self._niced = False
@@ -141,6 +147,10 @@ class TeleopApp(App[int]):
         self.push_screen(self.dashboard)
         hz = float(self.profile.ui.get("refresh_hz", 30.0)) if self.profile else 30.0
         self.set_interval(1.0 / hz, self.poll, name="engine-poll")
+        stdin = sys.__stdin__
+        if stdin is not None and os.isatty(stdin.fileno()):
+            self._terminal_fd = stdin.fileno()
+            self.set_interval(TERMINAL_CHECK_S, self.check_terminal, name="terminal-check")
         if self.problems:
             self.push_screen(ProfileErrorsScreen(self.profile_source, self.problems))
             return
@@ -238,6 +248,18 @@ class TeleopApp(App[int]):
                 self.refresh_bindings()  # show only the scale keys this mapper has
         if not alive:
             self.engine_died(handle.error() or "the engine stopped")
+
+    def check_terminal(self) -> None:
+        """The terminal hung up (an SSH link dropped, the tmux server killed) while this
+        process kept running, as under ``make``, which takes the SIGHUP and waits: nobody
+        sees the dashboard any more, so e-stop the robot and quit (closing the recording),
+        with the exit code of a hangup."""
+        if self._terminal_fd is None or os.isatty(self._terminal_fd):
+            return
+        self._terminal_fd = None
+        if self.handle is not None and self.engine_state == "running":
+            self.handle.send(OperatorCommand(CommandKind.ESTOP))
+        self.run_worker(self._quit(HANGUP_EXIT), exclusive=True, group="quit")
 
     def engine_died(self, why: str) -> None:
         """Raise the banner: why, that the robot is not driven, where the recording is."""
@@ -364,9 +386,10 @@ class TeleopApp(App[int]):
             return
         self.run_worker(self._quit(), exclusive=True, group="quit")
 
-    async def _quit(self) -> None:
+    async def _quit(self, code: int | None = None) -> None:
         await self.shutdown_engine()
-        code = 2 if self.problems else 0
+        if code is None:
+            code = 2 if self.problems else 0
         self.exit(code, return_code=code)
 
     async def shutdown_engine(self) -> None:

@@ -1,0 +1,77 @@
+"""The console's terminal hangs up while a parent that takes the SIGHUP keeps it running
+(``make console`` over an SSH link that drops): the robot is e-stopped, the recording is
+closed complete, and the console exits 129. Driven through a real pseudo-terminal."""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import pty
+import select
+import struct
+import sys
+import termios
+import time
+from pathlib import Path
+
+import pytest
+
+from console.recording import open_reader
+
+ROOT = Path(__file__).resolve().parents[1]
+# The session leader catches SIGHUP and waits for its child, as GNU make does.
+WRAPPER = """
+import signal, subprocess, sys
+signal.signal(signal.SIGHUP, lambda *_: None)
+sys.exit(subprocess.call(sys.argv[1:]))
+"""
+
+
+def _read_until(fd: int, needle: bytes, timeout_s: float) -> bytes:
+    seen = b""
+    deadline = time.monotonic() + timeout_s
+    while needle not in seen and time.monotonic() < deadline:
+        ready, _, _ = select.select([fd], [], [], 0.2)
+        if ready:
+            try:
+                seen += os.read(fd, 65536)
+            except OSError:
+                break
+    return seen
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="pseudo-terminal hang-up is Linux's here")
+def test_a_terminal_hangup_estops_closes_the_recording_and_exits_129(tmp_path: Path) -> None:
+    env = {**os.environ, "TELEOP_USER_DIR": str(tmp_path), "TERM": "xterm-256color"}
+    pid, master = pty.fork()
+    if pid == 0:  # the child: session leader on the pty's slave side
+        os.chdir(ROOT)
+        os.execve(sys.executable, [sys.executable, "-c", WRAPPER, sys.executable, "-m",
+                                   "console.cli", "console", "--profile",
+                                   "profiles/demo-point.toml"], env)
+    fcntl.ioctl(master, termios.TIOCSWINSZ, struct.pack("HHHH", 30, 100, 0, 0))
+    recordings = tmp_path / "recordings"
+    deadline = time.monotonic() + 60
+    while not (recordings.is_dir() and any(p.stat().st_size > 2000
+                                           for p in recordings.glob("*.mcap"))):
+        _read_until(master, b"\x00", 0.3)  # keep the pty drained while the engine starts
+        assert time.monotonic() < deadline, "the console never started recording"
+    time.sleep(1.0)
+    t_hup = time.monotonic()
+    os.close(master)  # the terminal goes away
+    code = None
+    while time.monotonic() < t_hup + 20:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            code = os.waitstatus_to_exitcode(status)
+            break
+        time.sleep(0.05)
+    exit_s = time.monotonic() - t_hup
+    assert code == 129, f"exit {code} {exit_s:.1f} s after the hang-up"
+    assert exit_s < 5.0, f"exited {exit_s:.1f} s after the hang-up"
+    [path] = recordings.glob("*.mcap")
+    rec = open_reader(path)
+    assert rec.complete and rec.damage == [], rec.damage
+    commands = [m.payload.get("command") for m in rec.messages(["/trial/events"])
+                if m.payload.get("event") == "operator"]
+    assert commands == ["estop"], commands  # the engine latched ESTOP before it closed
