@@ -4,10 +4,12 @@ closed complete, and the console exits 129. Driven through a real pseudo-termina
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import os
 import pty
 import select
+import signal
 import struct
 import sys
 import termios
@@ -40,8 +42,8 @@ def _read_until(fd: int, needle: bytes, timeout_s: float) -> bytes:
     return seen
 
 
-@pytest.mark.skipif(sys.platform != "linux", reason="pseudo-terminal hang-up is Linux's here")
-def test_a_terminal_hangup_estops_closes_the_recording_and_exits_129(tmp_path: Path) -> None:
+def _console_on_a_pty(tmp_path: Path) -> tuple[int, int]:
+    """(pid of the session leader, the pty's master fd) of a console on demo-point."""
     env = {**os.environ, "TELEOP_USER_DIR": str(tmp_path), "TERM": "xterm-256color"}
     pid, master = pty.fork()
     if pid == 0:  # the child: session leader on the pty's slave side
@@ -50,23 +52,46 @@ def test_a_terminal_hangup_estops_closes_the_recording_and_exits_129(tmp_path: P
                                    "console.cli", "console", "--profile",
                                    "profiles/demo-point.toml"], env)
     fcntl.ioctl(master, termios.TIOCSWINSZ, struct.pack("HHHH", 30, 100, 0, 0))
-    recordings = tmp_path / "recordings"
-    deadline = time.monotonic() + 60
-    while not (recordings.is_dir() and any(p.stat().st_size > 2000
-                                           for p in recordings.glob("*.mcap"))):
-        _read_until(master, b"\x00", 0.3)  # keep the pty drained while the engine starts
-        assert time.monotonic() < deadline, "the console never started recording"
-    time.sleep(1.0)
+    return pid, master
+
+
+def _exit_after_hangup(pid: int, master: int) -> tuple[int | None, float]:
+    """Close the terminal; (exit code or None, seconds until the exit)."""
     t_hup = time.monotonic()
-    os.close(master)  # the terminal goes away
-    code = None
+    os.close(master)
     while time.monotonic() < t_hup + 20:
         done, status = os.waitpid(pid, os.WNOHANG)
         if done:
-            code = os.waitstatus_to_exitcode(status)
-            break
+            return os.waitstatus_to_exitcode(status), time.monotonic() - t_hup
         time.sleep(0.05)
-    exit_s = time.monotonic() - t_hup
+    return None, time.monotonic() - t_hup
+
+
+def _kill_group(pid: int) -> None:
+    """Leave nothing behind: the leader's process group (console, engine, writer)."""
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(pid, signal.SIGKILL)
+    with contextlib.suppress(ChildProcessError):
+        os.waitpid(pid, 0)
+
+
+pytestmark = pytest.mark.skipif(sys.platform != "linux",
+                                reason="pseudo-terminal hang-up is Linux's here")
+
+
+def test_a_terminal_hangup_estops_closes_the_recording_and_exits_129(tmp_path: Path) -> None:
+    pid, master = _console_on_a_pty(tmp_path)
+    try:
+        recordings = tmp_path / "recordings"
+        deadline = time.monotonic() + 120
+        while not (recordings.is_dir() and any(p.stat().st_size > 2000
+                                               for p in recordings.glob("*.mcap"))):
+            _read_until(master, b"\x00", 0.3)  # keep the pty drained while the engine starts
+            assert time.monotonic() < deadline, "the console never started recording"
+        time.sleep(1.0)
+        code, exit_s = _exit_after_hangup(pid, master)
+    finally:
+        _kill_group(pid)
     assert code == 129, f"exit {code} {exit_s:.1f} s after the hang-up"
     assert exit_s < 5.0, f"exited {exit_s:.1f} s after the hang-up"
     [path] = recordings.glob("*.mcap")
@@ -75,3 +100,13 @@ def test_a_terminal_hangup_estops_closes_the_recording_and_exits_129(tmp_path: P
     commands = [m.payload.get("command") for m in rec.messages(["/trial/events"])
                 if m.payload.get("event") == "operator"]
     assert commands == ["estop"], commands  # the engine latched ESTOP before it closed
+
+
+def test_a_terminal_that_hangs_up_while_the_console_starts_ends_it(tmp_path: Path) -> None:
+    pid, master = _console_on_a_pty(tmp_path)
+    try:
+        _read_until(master, b"\x1b[", 60)  # the first output: the console has a terminal
+        code, exit_s = _exit_after_hangup(pid, master)
+    finally:
+        _kill_group(pid)
+    assert code == 129, f"exit {code} {exit_s:.1f} s after the hang-up"

@@ -112,7 +112,9 @@ class TeleopApp(App[int]):
         self.started_at = time.monotonic()
         self.first_snapshot_s: float | None = None
         self.polls = 0
-        self._terminal_fd: int | None = None
+        stdin = sys.__stdin__
+        self._terminal_fd: int | None = (  # a terminal at start: checked until it hangs up
+            stdin.fileno() if stdin is not None and os.isatty(stdin.fileno()) else None)
         """Dashboard refreshes so far (one per poll of the engine)."""
         self.dashboard = Dashboard(id="dashboard")
         self._niced = False
@@ -147,9 +149,7 @@ class TeleopApp(App[int]):
         self.push_screen(self.dashboard)
         hz = float(self.profile.ui.get("refresh_hz", 30.0)) if self.profile else 30.0
         self.set_interval(1.0 / hz, self.poll, name="engine-poll")
-        stdin = sys.__stdin__
-        if stdin is not None and os.isatty(stdin.fileno()):
-            self._terminal_fd = stdin.fileno()
+        if self._terminal_fd is not None:
             self.set_interval(TERMINAL_CHECK_S, self.check_terminal, name="terminal-check")
         if self.problems:
             self.push_screen(ProfileErrorsScreen(self.profile_source, self.problems))
