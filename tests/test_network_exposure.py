@@ -39,7 +39,7 @@ SOURCE = """
 import json, os, stat, sys, time
 from teleop_imu.lsl import ImuLslSource
 from console import check_sample
-src = ImuLslSource({"stream": sys.argv[1], "marker_stream": ""})
+src = ImuLslSource({"stream": sys.argv[1], "marker_stream": "", "layout": "teleop"})
 src.open()
 samples, t_end = [], time.monotonic() + 15.0
 while time.monotonic() < t_end and len(samples) < 20:

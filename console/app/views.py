@@ -477,7 +477,8 @@ class StatusView:
         """The status panel's view of ``snap`` (rates to 1 Hz, ages to 1 ms, sizes to 1 kB)."""
         sources = tuple(
             SourceHealth(s.name, round(s.rate_hz), round(s.age_s, 3) if math.isfinite(s.age_s)
-                         else s.age_s, s.drops, s.connected, s.error) for s in snap.sources)
+                         else s.age_s, s.drops, s.connected, s.error, s.note)
+            for s in snap.sources)
         return cls(sources, round(snap.tick_p99_us), snap.deadline_misses, snap.ticks,
                    snap.recording, snap.recording_bytes // 1024 * 1024)
 
@@ -511,6 +512,8 @@ def render_status(view: StatusView, width: int = 50) -> Text:
             link = "STALE"
         if s.error:
             link = f"{link}: {s.error}"
+        elif s.note:
+            link = f"{link}  {s.note}"
         row = Text(f"{s.name[:9]:<10}{s.rate_hz:>4.0f} Hz{age:>9}{s.drops:>7}  {link}",
                    style="bold white on red" if bad else "")
         row.truncate(max(width, 20), overflow="ellipsis")

@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from console import DeviceError, InputSource, ModeEvent, Option, Sample, SampleBounds, SourceHealth
+from teleop_imu import layouts
 
 CHANNELS = 21
 MARKERS = {e.value: e for e in (ModeEvent.START, ModeEvent.STOP, ModeEvent.CLUTCH,
@@ -101,14 +102,74 @@ def keep_lsl_local() -> Path | None:
 
 
 def split_channels(row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """21 channels -> (quat (3, 4), gyro (3, 3))."""
+    """21 channels in the ``teleop`` layout -> (quat (3, 4), gyro (3, 3))."""
     m = np.asarray(row, dtype=float).reshape(3, 7)
     return m[:, :4].copy(), m[:, 4:].copy()
 
 
 def pack_channels(quat: np.ndarray, gyro: np.ndarray) -> list[float]:
-    """(quat (3, 4), gyro (3, 3)) -> the 21-channel row (for outlets and tests)."""
+    """(quat (3, 4), gyro (3, 3)) -> the 21-channel ``teleop`` row (for outlets and tests)."""
     return np.hstack([np.asarray(quat, float), np.asarray(gyro, float)]).reshape(-1).tolist()
+
+
+def describe_outlet(info, layout: layouts.Layout, manufacturer: str = "") -> None:
+    """Write ``layout`` into a ``pylsl.StreamInfo``'s ``<desc><channels>`` (XDF MoCap
+    convention, see ``teleop_imu.layouts``) before its outlet is created."""
+    chans = info.desc().append_child("channels")
+    for entry in layouts.channel_entries(layout):
+        ch = chans.append_child("channel")
+        for key in ("label", "type", "unit", "object"):
+            if entry[key]:
+                ch.append_child_value(key, entry[key])
+    if manufacturer:
+        info.desc().append_child("acquisition").append_child_value("manufacturer",
+                                                                   manufacturer)
+
+
+def parse_streams(text: str) -> dict[str, str]:
+    """``"pelvis=A, upper_arm=B, forearm=C"`` -> segment -> stream name or source_id.
+
+    Raises:
+        ValueError: a segment unknown, missing or twice, or a name with a quote.
+    """
+    out: dict[str, str] = {}
+    for part in text.replace(";", ",").split(","):
+        if not part.strip():
+            continue
+        seg, eq, key = part.partition("=")
+        seg, key = seg.strip().lower().replace("-", "_"), key.strip()
+        if not eq or seg not in layouts.SEGMENTS or not key:
+            raise ValueError(f"{part.strip()!r} is not SEGMENT=STREAM with SEGMENT one of "
+                             f"{', '.join(layouts.SEGMENTS)}")
+        if seg in out:
+            raise ValueError(f"segment {seg} named twice")
+        if "'" in key:
+            raise ValueError(f"stream {key!r}: quotes are not allowed")
+        out[seg] = key
+    missing = [s for s in layouts.SEGMENTS if s not in out]
+    if missing:
+        raise ValueError(f"no stream for {', '.join(missing)}")
+    return out
+
+
+def time_correction(inlet, timeout: float) -> tuple[float, float]:
+    """(offset, uncertainty) in s: add ``offset`` to the outlet's stamps to get this
+    machine's ``local_clock()``; ``uncertainty`` is liblsl's half round trip (nan when
+    this liblsl cannot say)."""
+    import ctypes
+
+    from pylsl.lib import lib
+
+    fn = getattr(lib, "lsl_time_correction_ex", None)
+    if fn is None:  # pragma: no cover - liblsl < 1.13
+        return float(inlet.time_correction(timeout=timeout)), math.nan
+    remote, unc, ec = ctypes.c_double(), ctypes.c_double(), ctypes.c_int()
+    fn.restype = ctypes.c_double
+    off = fn(inlet.obj, ctypes.byref(remote), ctypes.byref(unc), ctypes.c_double(timeout),
+             ctypes.byref(ec))
+    if ec.value:
+        raise TimeoutError(f"time correction failed (liblsl error {ec.value})")
+    return float(off), float(unc.value)
 
 
 def edge_check(quat: np.ndarray, gyro: np.ndarray) -> str:
@@ -124,15 +185,45 @@ def edge_check(quat: np.ndarray, gyro: np.ndarray) -> str:
     return ""
 
 
+class _Feed:
+    """One LSL data stream and what arrived on it (shared with its network thread)."""
+
+    def __init__(self, key: str, segments: tuple[str, ...]) -> None:
+        self.key, self.segments = key, segments
+        self.layout: layouts.Layout | None = None
+        self.values: dict[str, tuple[np.ndarray, np.ndarray]] | None = None
+        self.lsl_t = 0.0           # newest stamp on this machine's LSL clock (s)
+        self.seq = self.read_seq = 0
+        self.arrivals: collections.deque = collections.deque(maxlen=2000)
+        self.last_data_mono = 0.0
+        self.connected = False
+        self.error = ""
+        self.clock_error = ""
+        self.offset_s = math.nan       # local_clock() - corrected stamp of the newest sample
+        self.correction_s = 0.0
+        self.uncertainty_s = math.nan
+
+
 class ImuLslSource(InputSource):
     """Live IMUs (and a hand-held button) over LSL."""
 
     name = "imu-lsl"
-    description = "live IMUs over LSL: 3 x (quat wxyz + gyro xyz) = 21 channels, button markers"
+    description = ("live IMUs over LSL (layout from the stream's XDF metadata or declared), "
+                   "button markers")
     kind = "imu"
     bounds = IMU_BOUNDS
     options = (
-        Option("stream", "str", "teleop-imu", "LSL data stream name (21 channels)"),
+        Option("stream", "str", "teleop-imu",
+               "LSL data stream carrying all three sensors: its name or source_id"),
+        Option("streams", "str", "", "one stream per sensor instead: "
+               "'pelvis=A, upper_arm=B, forearm=C' (each a name or source_id)"),
+        Option("layout", "str", "metadata", "which channel is what: the stream's "
+               "<desc><channels> metadata, a preset, or map (channel_map)",
+               choices=layouts.LAYOUTS),
+        Option("channel_map", "str", "", "layout = map: one SEGMENT.COMPONENT (pelvis.qw … "
+               "forearm.gz) or '-' per channel, in channel order"),
+        Option("gyro_unit", "str", "rad/s", "layout = map: the gyro channels' unit",
+               choices=("rad/s", "deg/s")),
         Option("marker_stream", "str", "teleop-imu-button", "LSL marker stream name ('' = none)"),
         Option("rate_hz", "float", 100.0, "nominal sample rate (Hz)", min=1.0, max=2000.0),
         Option("min_rate_hz", "float", 50.0, "rate below this is reported (Hz)", min=0.0,
@@ -143,35 +234,55 @@ class ImuLslSource(InputSource):
                max=10.0),
     )
 
+    @classmethod
+    def check_options(cls, opts) -> dict[str, str]:
+        out = {}
+        if opts["layout"] == "map" and not opts["channel_map"].strip():
+            out["channel_map"] = "layout = map needs a channel_map"
+        if opts["channel_map"].strip() and opts["layout"] != "map":
+            out["channel_map"] = f"channel_map is read only with layout = map, not " \
+                                 f"{opts['layout']!r}"
+        if opts["streams"].strip():
+            try:
+                parse_streams(opts["streams"])
+            except ValueError as exc:
+                out["streams"] = str(exc)
+        elif "'" in opts["stream"]:
+            out["stream"] = "quotes are not allowed in a stream name"
+        return out
+
     def __init__(self, options=None, context=None) -> None:
         super().__init__(options, context)
         self._lock = threading.Lock()
-        self._thread: threading.Thread | None = None
+        self._threads: list[threading.Thread] = []   # one per data stream
+        self._thread: threading.Thread | None = None  # the first of them
         self._mthread: threading.Thread | None = None
         self._stop = threading.Event()
-        self._row: np.ndarray | None = None
-        self._row_lsl_t = 0.0
-        self._row_seq = 0
-        self._read_seq = 0
-        self._arrivals: collections.deque = collections.deque(maxlen=2000)
+        if self.opts["streams"].strip():
+            self._feeds = [_Feed(k, (seg,)) for seg, k in
+                           parse_streams(self.opts["streams"]).items()]
+        else:
+            self._feeds = [_Feed(self.opts["stream"], layouts.SEGMENTS)]
+        safety = dict(self.context.profile or {}).get("safety") or {}
+        self._clock_tol_s = float(safety.get("input_timeout_s", 0.1))
         self._events: list[ModeEvent] = []
         self._calib = 0.0
-        self._connected = False
         self._error = ""
         self._drops = 0
         self._last_t_ns: int | None = None
-        self._last_data_mono = 0.0
 
     # ------------------------------------------------------------------ lifecycle
 
     def open(self) -> None:
-        if self._thread is not None and self._thread.is_alive():
+        if any(th.is_alive() for th in self._threads):
             return
         keep_lsl_local()
         self._stop = stop = threading.Event()   # one per opening: old threads keep theirs
-        self._thread = threading.Thread(target=self._run, args=(stop,), daemon=True,
-                                        name=f"imu-lsl {self.opts['stream']}")
-        self._thread.start()
+        self._threads = [threading.Thread(target=self._run, args=(stop, f), daemon=True,
+                                          name=f"imu-lsl {f.key}") for f in self._feeds]
+        for th in self._threads:
+            th.start()
+        self._thread = self._threads[0]
         if self.opts["marker_stream"]:
             self._mthread = threading.Thread(target=self._run_markers, args=(stop,), daemon=True,
                                              name=f"imu-lsl {self.opts['marker_stream']}")
@@ -179,70 +290,90 @@ class ImuLslSource(InputSource):
 
     def close(self) -> None:
         self._stop.set()
-        for th in (self._thread, getattr(self, "_mthread", None)):
+        for th in (*self._threads, self._mthread):
             if th is not None:
                 th.join(timeout=1.0)   # a resolve in flight ends by itself (daemon)
-        self._thread = self._mthread = None
-        self._connected = False
+        self._threads, self._thread, self._mthread = [], None, None
+        for f in self._feeds:
+            f.connected = False
 
     # ------------------------------------------------------------------ network thread
 
-    def _resolve(self, pylsl, name: str):
-        found = pylsl.resolve_byprop("name", name, 1, self.opts["resolve_timeout_s"])
+    def _resolve(self, pylsl, key: str, by_id: bool = True):
+        pred = f"name='{key}' or source_id='{key}'" if by_id else f"name='{key}'"
+        found = pylsl.resolve_bypred(pred, 1, self.opts["resolve_timeout_s"])
         return found[0] if found else None
 
-    def _run(self, stop: threading.Event) -> None:
+    def _layout(self, feed: _Feed, inlet, info) -> layouts.Layout:
+        """The feed's layout from its full header (``<desc>`` comes with the inlet)."""
+        full = inlet.info(timeout=2.0)
+        return layouts.resolve(self.opts["layout"], info.channel_count(), full.as_xml(),
+                               feed.segments, self.opts["channel_map"], self.opts["gyro_unit"])
+
+    def _run(self, stop: threading.Event, feed: _Feed) -> None:
         try:
             import pylsl
         except Exception as exc:  # pragma: no cover - pylsl is a dependency
-            self._error = f"pylsl unavailable: {exc}"
+            feed.error = f"pylsl unavailable: {exc}"
             return
         data = None
-        corr, corr_at = 0.0, -1e9
+        corr_at = -1e9
+        where = f"LSL stream {feed.key!r}"
         while not stop.is_set():
             try:
                 if data is None:
-                    info = self._resolve(pylsl, self.opts["stream"])
+                    info = self._resolve(pylsl, feed.key)
                     if info is None:
-                        self._error = f"LSL stream {self.opts['stream']!r} not found"
-                        continue
-                    if info.channel_count() != CHANNELS:
-                        self._error = (f"LSL stream {self.opts['stream']!r} has "
-                                       f"{info.channel_count()} channels, expected {CHANNELS} "
-                                       "(3 x quat wxyz + gyro xyz)")
-                        stop.wait(0.5)
+                        feed.error = f"{where} not found"
                         continue
                     data = pylsl.StreamInlet(info, max_buflen=2)
+                    try:
+                        feed.layout = self._layout(feed, data, info)
+                    except layouts.LayoutError as exc:
+                        feed.error = f"{where} refused: {exc}"
+                        data.close_stream()
+                        data = None
+                        stop.wait(0.5)
+                        continue
                     data.open_stream(timeout=2.0)
-                    self._last_data_mono = time.monotonic()
-                    self._error = ""
-                    corr, corr_at = 0.0, -1e9
+                    feed.last_data_mono = time.monotonic()
+                    feed.error = ""
+                    feed.correction_s, corr_at = 0.0, -1e9
                 rows, stamps = data.pull_chunk(timeout=0.02)
                 now = time.monotonic()
                 if rows:
                     if now - corr_at > 5.0:   # clock offset to the outlet's host (s)
                         corr_at = now
                         try:
-                            corr = data.time_correction(timeout=0.05)
+                            feed.correction_s, feed.uncertainty_s = time_correction(data, 0.05)
                         except Exception:
                             pass
+                    lsl_t = float(stamps[-1]) + feed.correction_s
+                    offset = pylsl.local_clock() - lsl_t
+                    values = feed.layout.split(rows[-1])
                     with self._lock:
-                        self._row = np.asarray(rows[-1], dtype=float)
-                        self._row_lsl_t = float(stamps[-1]) + corr
-                        self._row_seq += len(rows)
+                        feed.values = values
+                        feed.lsl_t = lsl_t
+                        feed.offset_s = offset
+                        feed.seq += len(rows)
                         for _ in rows:
-                            self._arrivals.append(now)
-                    self._last_data_mono = now
-                    self._connected = True
-                elif now - self._last_data_mono > self.opts["loss_timeout_s"]:
-                    self._connected = False
-                    if now - self._last_data_mono > max(1.0, 4 * self.opts["loss_timeout_s"]):
+                            feed.arrivals.append(now)
+                        feed.clock_error = "" if abs(offset) <= self._clock_tol_s else (
+                            f"{where} stamps are {offset:+.3f} s off this machine's LSL clock "
+                            f"after time correction (more than input_timeout_s "
+                            f"{self._clock_tol_s:g} s): the outlet does not stamp with "
+                            "LSL's local_clock()")
+                    feed.last_data_mono = now
+                    feed.connected = True
+                elif now - feed.last_data_mono > self.opts["loss_timeout_s"]:
+                    feed.connected = False
+                    if now - feed.last_data_mono > max(1.0, 4 * self.opts["loss_timeout_s"]):
                         data.close_stream()
                         data = None            # lost: resolve again
-                        self._error = f"LSL stream {self.opts['stream']!r} lost; reacquiring"
+                        feed.error = f"{where} lost; reacquiring"
             except Exception as exc:  # LostError, timeouts: drop and reacquire
-                self._error = f"LSL: {type(exc).__name__}: {exc}"
-                self._connected = False
+                feed.error = f"LSL: {type(exc).__name__}: {exc}"
+                feed.connected = False
                 data = None
                 stop.wait(0.2)
         if data is not None:
@@ -258,7 +389,7 @@ class ImuLslSource(InputSource):
         while not stop.is_set():
             try:
                 if inlet is None:
-                    info = self._resolve(pylsl, self.opts["marker_stream"])
+                    info = self._resolve(pylsl, self.opts["marker_stream"], by_id=False)
                     if info is None:
                         continue
                     inlet = pylsl.StreamInlet(info)
@@ -287,16 +418,24 @@ class ImuLslSource(InputSource):
 
     # ------------------------------------------------------------------ engine side
 
+    def stream_layouts(self) -> dict[str, str]:
+        """Stream -> the layout it is read with (``Layout.describe``), once resolved."""
+        return {f.key: f"{f.layout.name}: {f.layout.describe()}" for f in self._feeds
+                if f.layout is not None}
+
     def read(self, now_ns: int) -> Sample | None:
+        mono = time.monotonic()
         with self._lock:
-            if self._row is None or self._row_seq == self._read_seq:
+            feeds = self._feeds
+            if any(f.values is None for f in feeds) or all(f.seq == f.read_seq for f in feeds):
                 return None
-            lost = time.monotonic() - self._last_data_mono > self.opts["loss_timeout_s"]
-            if lost:
+            if any(mono - f.last_data_mono > self.opts["loss_timeout_s"] for f in feeds):
                 return None
-            self._drops += max(0, self._row_seq - self._read_seq - 1)
-            self._read_seq = self._row_seq
-            row, lsl_t = self._row, self._row_lsl_t
+            for f in feeds:
+                self._drops += max(0, f.seq - f.read_seq - 1)
+                f.read_seq = f.seq
+            parts = {seg: v for f in feeds for seg, v in f.values.items()}
+            lsl_t = min(f.lsl_t for f in feeds)
             events = tuple(self._events)
             self._events.clear()
             calib = self._calib
@@ -306,7 +445,8 @@ class ImuLslSource(InputSource):
             age = max(0.0, pylsl.local_clock() - lsl_t)
         except Exception:  # pragma: no cover
             age = 0.0
-        quat, gyro = split_channels(row)
+        quat = np.stack([parts[s][0] for s in layouts.SEGMENTS])
+        gyro = np.stack([parts[s][1] for s in layouts.SEGMENTS])
         reason = edge_check(quat, gyro)
         t_ns = int(now_ns - age * 1e9)
         self._last_t_ns = t_ns
@@ -320,13 +460,23 @@ class ImuLslSource(InputSource):
     def health(self, now_ns: int) -> SourceHealth:
         now = time.monotonic()
         with self._lock:
-            recent = [t for t in self._arrivals if now - t <= 1.0]
-        rate = float(len(recent))
-        error = self._error
-        connected = self._connected and now - self._last_data_mono <= self.opts["loss_timeout_s"]
-        if connected and self.opts["min_rate_hz"] > 0 and rate < self.opts["min_rate_hz"] \
-                and len(self._arrivals) > self.opts["rate_hz"]:
+            rates = [float(sum(1 for t in f.arrivals if now - t <= 1.0)) for f in self._feeds]
+            counts = [len(f.arrivals) for f in self._feeds]
+        rate = min(rates)
+        connected = all(f.connected and now - f.last_data_mono <= self.opts["loss_timeout_s"]
+                        for f in self._feeds)
+        error = next((e for f in self._feeds for e in (f.error, f.clock_error) if e),
+                     self._error)
+        if connected and not error and self.opts["min_rate_hz"] > 0 \
+                and rate < self.opts["min_rate_hz"] and min(counts) > self.opts["rate_hz"]:
             error = f"rate {rate:.0f} Hz below {self.opts['min_rate_hz']:g} Hz"
         age = math.inf if self._last_t_ns is None else max(0.0, (now_ns - self._last_t_ns) * 1e-9)
+        note = ""
+        if connected and not error:
+            worst = max(self._feeds, key=lambda f: abs(f.offset_s))
+            unc = (f"±{worst.uncertainty_s * 1e3:.2f} ms" if math.isfinite(worst.uncertainty_s)
+                   else "uncertainty unknown")
+            note = (f"clock: newest sample {worst.offset_s * 1e3:.1f} ms old, time correction "
+                    f"{worst.correction_s * 1e3:+.2f} ms {unc}")
         return SourceHealth(self.context.role or self.name, rate_hz=rate, age_s=age,
-                            drops=self._drops, connected=connected, error=error)
+                            drops=self._drops, connected=connected, error=error, note=note)
