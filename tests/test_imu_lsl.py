@@ -449,3 +449,45 @@ def test_option_checks_name_the_field():
     assert ImuLslSource.check_options(opts(streams="hip=a")) == {
         "streams": "'hip=a' is not SEGMENT=STREAM with SEGMENT one of pelvis, upper_arm, "
                    "forearm"}
+
+
+def test_the_bridge_example_republishes_yost_for_the_default_layout():
+    """docs/examples/imu_lsl_bridge.py, run as the docs say, between a Yost-like outlet
+    (scalar last, no metadata, sensor clock) and ``imu-lsl`` with its defaults."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from teleop_imu.lsl import ImuLslSource
+
+    from console import PluginContext
+
+    root = Path(__file__).resolve().parents[1]
+    quat, gyro = _reading()
+    tag = uuid.uuid4().hex[:8]
+    yost = Pusher(f"YostSens-{tag}", clock_offset_s=-4355.0)
+    yost.row = _row(quat, gyro, XYZW)
+    bridge = subprocess.Popen(
+        [sys.executable, str(root / "docs" / "examples" / "imu_lsl_bridge.py"),
+         "--input", f"YostSens-{tag}", "--output", f"teleop-imu-{tag}", "--seconds", "30"],
+        env={**os.environ}, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    src = ImuLslSource({"stream": f"teleop-imu-{tag}", "marker_stream": ""},
+                       PluginContext(role="arm"))
+    try:
+        assert bridge.stdout.readline().strip() == "ready"
+        src.open()
+        s = _first_sample(src, 10.0)
+        assert s is not None, src.health(0)
+        assert s.valid, s.reason
+        np.testing.assert_allclose(s.values["quat"], quat, atol=1e-6)
+        np.testing.assert_allclose(s.values["gyro"], gyro, atol=1e-6)
+        assert src.stream_layouts()[f"teleop-imu-{tag}"].startswith(
+            "metadata: pelvis.qw pelvis.qx pelvis.qy pelvis.qz pelvis.gx")
+        h = _wait(lambda: (x := src.health(time.monotonic_ns())).note and x, 3.0)
+        assert h and h.error == "" and h.connected, src.health(time.monotonic_ns())
+    finally:
+        src.close()
+        bridge.kill()
+        bridge.wait()
+        yost.close()

@@ -80,6 +80,17 @@ def test_status_rows_turn_red_when_disconnected_or_stale():
     assert "missed 5/1000 (0.50 %)" in text.plain and "3.0 MB" in text.plain
 
 
+def test_a_healthy_sources_note_is_shown_and_survives_the_snapshot():
+    note = "clock: newest sample 3.1 ms old, time correction +0.00 ms ±0.05 ms"
+    ok = SourceHealth("arm", 100.0, 0.003, 0, True, "", note)
+    failing = SourceHealth("leg", 100.0, 0.003, 0, True, "stamps are +4355.0 s off", note)
+    view = views.StatusView.from_snapshot(Snapshot(sources=(ok, failing)))
+    assert view.sources[0].note == note
+    lines = views.render_status(view, 120).plain.splitlines()
+    assert lines[1].endswith(f"ok  {note}")
+    assert lines[2].endswith("ok: stamps are +4355.0 s off")   # the error, not the note
+
+
 def test_mode_view_shows_latches_most_severe_first_and_stale_input():
     snap = Snapshot(mode="FINE", safety=SafetyStatus(
         Status.STALE_INPUT, frozenset({Status.STALE_INPUT}),

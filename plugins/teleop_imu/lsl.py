@@ -1,12 +1,23 @@
 """``imu-lsl``: three live IMUs over Lab Streaming Layer (pylsl), plus a button marker stream.
 
-Data stream (option ``stream``, matched by name): 21 float channels at about 100 Hz,
-per sensor in the order pelvis, upper arm, forearm: ``qw qx qy qz gx gy gz`` — the
-orientation ``q_G_Si`` (unit quaternion, ``[w, x, y, z]``, G z up) and the gyro in the
-sensor frame (rad/s). Marker stream (option ``marker_stream``): string markers, one per
+Data: one stream with all three sensors (option ``stream``, matched by name or source_id)
+or one per sensor (``streams = "pelvis=A, upper_arm=B, forearm=C"``). Which channel is
+what comes from the stream's ``<desc><channels>`` metadata (``layout = "metadata"``, the
+default: XDF MoCap types ``OrientationA``–``D``, ``AngularVelocityX``–``Z`` with unit
+rad/s or deg/s, segment in ``<object>``) or is declared (``teleop``: per sensor
+``qw qx qy qz gx gy gz`` rad/s; ``xyzw``; ``yost``; ``map`` with ``channel_map``) — see
+``teleop_imu.layouts``. A stream without metadata under ``metadata``, or whose metadata
+contradicts the declared layout, is refused: health names what was found. Marker stream
+(option ``marker_stream``): string markers, one per
 button press: ``START``, ``STOP``, ``CLUTCH``, ``COARSE``, ``FINE``, ``GRIPPER_OPEN``,
 ``GRIPPER_CLOSE`` (mode events) and ``calib_stand`` / ``calib_stoop`` / ``calib_end``
 (a live stand–stoop prelude for the ``cwr`` mapper).
+
+Clocks: stamps are mapped to this machine's ``local_clock()`` with liblsl's time
+correction; a newest sample more than the profile's ``safety.input_timeout_s`` away from
+``local_clock()`` (an outlet stamping with the sensor's own clock) is a health error naming
+the offset. A healthy stream's health ``note`` gives the newest sample's age and the time
+correction with its uncertainty.
 
 Samples are of kind ``"imu"`` with ``quat`` (3, 4), ``gyro`` (3, 3) and ``calib`` (1,).
 Edge checks: a non-finite value or a quaternion with ``| |q| − 1 | > 1e-3`` makes the
@@ -14,7 +25,7 @@ sample invalid (the governor answers INVALID_INPUT); the measured rate below
 ``min_rate_hz`` is reported in the health. No new data for ``loss_timeout_s``: the
 source reports disconnected and stops producing (STALE_INPUT), drops the inlet and
 resolves again; on reacquire the engine re-anchors the mapper (never a jump).
-Networking runs in a background thread; ``open``/``read`` never block.
+Networking runs in background threads (one per stream); ``open``/``read`` never block.
 
 LSL stays on this machine unless the user says otherwise: before liblsl first reads its
 configuration, ``open`` writes an ``lsl_api.cfg`` (``ResolveScope = machine``: stream
