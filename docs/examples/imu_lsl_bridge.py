@@ -1,7 +1,7 @@
 """Republish Yost Labs' LSL app stream in the layout ``imu-lsl`` reads, with metadata.
 
 Yost's app (App-YostMiniWireless2LSL, ``yost3sLSL.py``), run with the streaming slots
-``READ_TARED_ORIENTATION_AS_QUATERNION,READ_CORRECTED_GYROSCOPE_VECTOR`` for the sensors
+``READ_TARED_ORIENTATION_AS_QUAT,READ_CORRECTED_GYROSCOPE_VECTOR`` for the sensors
 on the pelvis, upper arm and forearm (in that order), sends per sensor
 ``qx qy qz qw gx gy gz`` (quaternion scalar last, gyro rad/s), no channel metadata, and
 stamps each sample with the sensor's own clock. This bridge republishes every sample as

@@ -17,7 +17,7 @@ Declared (no metadata needed), per sensor in segment order pelvis, upper arm, fo
 - ``teleop``: ``qw qx qy qz gx gy gz``, rad/s (this project's outlets);
 - ``xyzw``: ``qx qy qz qw gx gy gz``, rad/s (scalar last);
 - ``yost``: Yost Labs' LSL app (App-YostMiniWireless2LSL, ``yost3sLSL.py``) with streaming
-  slots ``READ_TARED_ORIENTATION_AS_QUATERNION`` (x, y, z, w) and
+  slots ``READ_TARED_ORIENTATION_AS_QUAT`` (x, y, z, w) and
   ``READ_CORRECTED_GYROSCOPE_VECTOR`` (rad/s): ``qx qy qz qw gx gy gz``; that app stamps
   samples with the sensor's own clock (see the clock check in ``teleop_imu.lsl``);
 - ``map``: an explicit channel map, one name per channel: ``SEGMENT.COMPONENT``
