@@ -272,12 +272,14 @@ def test_metadata_layouts_are_read_by_channel_type_and_unit():
             p.close()
 
 
-def test_scalar_last_without_metadata_is_refused_unless_declared_xyzw():
+def test_scalar_last_without_metadata_is_refused_unless_declared_xyzw(tmp_path):
     """Yost's LSL app: 21 channels, x y z w, no metadata. Read as is it would be 180° off;
-    it is refused until the profile says ``layout = "xyzw"`` (or ``yost``)."""
+    it is refused until the profile says ``layout = "xyzw"`` (or ``yost``); what is
+    recorded is the true orientation, scalar first."""
     from teleop_imu.lsl import ImuLslSource
 
     from console import PluginContext
+    from console.recording import Recorder, open_reader
 
     quat, gyro = _reading()
     tag = uuid.uuid4().hex[:8]
@@ -292,11 +294,18 @@ def test_scalar_last_without_metadata_is_refused_unless_declared_xyzw():
         err = _wait(lambda: "refused" in plain.health(0).error, 8.0) and plain.health(0).error
         assert err == (f"LSL stream 'yost-{tag}' refused: 21 channels without <desc><channels> "
                        "metadata; declare the layout (layout = teleop | xyzw | yost | map)"), err
+        got = {}
         for lay, src in declared.items():
-            s = _first_sample(src)
+            s = got[lay] = _first_sample(src)
             assert s is not None and s.valid, (lay, src.health(0))
             np.testing.assert_allclose(s.values["quat"], quat, atol=1e-6, err_msg=lay)
             np.testing.assert_allclose(s.values["gyro"], gyro, atol=1e-6, err_msg=lay)
+        rec = Recorder(tmp_path / "imu.mcap", metadata={"profile": "imu-lsl", "seed": 0})
+        rec.log_sample(got["xyzw"], 2_000_000)
+        rec.close()
+        [(_, back)] = open_reader(tmp_path / "imu.mcap").samples("arm")
+        np.testing.assert_allclose(back.values["quat"], quat, atol=1e-6)
+        np.testing.assert_allclose(back.values["gyro"], gyro, atol=1e-6)
         assert plain.read(time.monotonic_ns()) is None
         assert not plain.health(0).connected
     finally:
