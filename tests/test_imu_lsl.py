@@ -442,22 +442,52 @@ def test_one_stream_per_sensor_by_name_or_source_id():
     assert segs == ("pelvis", "upper_arm", "forearm")
 
 
-def test_option_checks_name_the_field():
+PROFILE_WITH_LAYOUT = """
+[operator]
+name = "imu-live"
+
+[input.arm]
+plugin = "imu-lsl"
+layout = "{layout}"
+
+[mapper]
+plugin = "cwr"
+
+[backend]
+plugin = "mujoco"
+
+[task]
+plugin = "pick-place"
+"""
+
+
+def test_option_checks_name_the_field(tmp_path):
     from teleop_imu.lsl import ImuLslSource
+
+    from console import ProfileError, load_profile
 
     def opts(**kw):
         return {**{o.name: o.default for o in ImuLslSource.options}, **kw}
 
-    assert ImuLslSource.check_options(opts()) == {}
-    assert ImuLslSource.check_options(opts(layout="map")) == {
-        "channel_map": "layout = map needs a channel_map"}
-    assert ImuLslSource.check_options(opts(channel_map="pelvis.qw")) == {
-        "channel_map": "channel_map is read only with layout = map, not 'metadata'"}
-    assert ImuLslSource.check_options(opts(streams="pelvis=a, forearm=b")) == {
-        "streams": "no stream for upper_arm"}
-    assert ImuLslSource.check_options(opts(streams="hip=a")) == {
-        "streams": "'hip=a' is not SEGMENT=STREAM with SEGMENT one of pelvis, upper_arm, "
-                   "forearm"}
+    assert ImuLslSource.validate(opts()) == []
+    assert ImuLslSource.validate(opts(layout="map")) == [
+        "channel_map: layout = map needs a channel_map"]
+    assert ImuLslSource.validate(opts(channel_map="pelvis.qw")) == [
+        "channel_map: read only with layout = map, not 'metadata'"]
+    assert ImuLslSource.validate(opts(streams="pelvis=a, forearm=b")) == [
+        "streams: no stream for upper_arm"]
+    assert ImuLslSource.validate(opts(streams="hip=a")) == [
+        "streams: 'hip=a' is not SEGMENT=STREAM with SEGMENT one of pelvis, upper_arm, "
+        "forearm"]
+    path = tmp_path / "imu.toml"
+    path.write_text(PROFILE_WITH_LAYOUT.format(layout="map"))
+    with pytest.raises(ProfileError) as err:
+        load_profile(path)
+    assert "channel_map: layout = map needs a channel_map" in str(err.value)
+    path.write_text(PROFILE_WITH_LAYOUT.format(layout="wxyz"))
+    with pytest.raises(ProfileError) as err:
+        load_profile(path)
+    assert "wxyz" in str(err.value) and "xyzw" in str(err.value)
 
 
 def test_the_bridge_example_republishes_yost_for_the_default_layout():

@@ -246,20 +246,21 @@ class ImuLslSource(InputSource):
     )
 
     @classmethod
-    def check_options(cls, opts) -> dict[str, str]:
-        out = {}
-        if opts["layout"] == "map" and not opts["channel_map"].strip():
-            out["channel_map"] = "layout = map needs a channel_map"
-        if opts["channel_map"].strip() and opts["layout"] != "map":
-            out["channel_map"] = f"channel_map is read only with layout = map, not " \
-                                 f"{opts['layout']!r}"
-        if opts["streams"].strip():
+    def validate(cls, options) -> list[str]:
+        """``layout = map`` needs a ``channel_map`` (and only it reads one); ``streams``
+        names each segment once; no quotes in stream names."""
+        out = []
+        if options["layout"] == "map" and not options["channel_map"].strip():
+            out.append("channel_map: layout = map needs a channel_map")
+        if options["channel_map"].strip() and options["layout"] != "map":
+            out.append(f"channel_map: read only with layout = map, not {options['layout']!r}")
+        if options["streams"].strip():
             try:
-                parse_streams(opts["streams"])
+                parse_streams(options["streams"])
             except ValueError as exc:
-                out["streams"] = str(exc)
-        elif "'" in opts["stream"]:
-            out["stream"] = "quotes are not allowed in a stream name"
+                out.append(f"streams: {exc}")
+        elif "'" in options["stream"]:
+            out.append("stream: quotes are not allowed in a stream name")
         return out
 
     def __init__(self, options=None, context=None) -> None:
