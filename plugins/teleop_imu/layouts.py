@@ -244,16 +244,3 @@ def resolve(name: str, count: int, xml: str, segments: tuple[str, ...] = SEGMENT
                               f"metadata says {unit!r}")
     return lay
 
-
-def channel_entries(layout: Layout, labels_prefix: str = "") -> list[dict[str, str]]:
-    """The ``<channels>`` entries that describe ``layout`` (for outlets: the bridge
-    example, tests): one dict per channel with label, type, unit, object."""
-    rev = {v: k for k, v in TYPES.items()}
-    out = [{"label": f"{labels_prefix}ch{i}", "type": "", "unit": "", "object": ""}
-           for i in range(layout.channels)]
-    for seg, idx in layout.index.items():
-        for comp, i in zip(COMPONENTS, idx, strict=True):
-            unit = "rad/s" if comp[0] == "g" else "normalized"
-            out[i] = {"label": f"{labels_prefix}{seg}_{comp}", "type": rev[comp], "unit": unit,
-                      "object": seg}
-    return out

@@ -112,29 +112,9 @@ def keep_lsl_local() -> Path | None:
     return _written
 
 
-def split_channels(row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """21 channels in the ``teleop`` layout -> (quat (3, 4), gyro (3, 3))."""
-    m = np.asarray(row, dtype=float).reshape(3, 7)
-    return m[:, :4].copy(), m[:, 4:].copy()
-
-
 def pack_channels(quat: np.ndarray, gyro: np.ndarray) -> list[float]:
     """(quat (3, 4), gyro (3, 3)) -> the 21-channel ``teleop`` row (for outlets and tests)."""
     return np.hstack([np.asarray(quat, float), np.asarray(gyro, float)]).reshape(-1).tolist()
-
-
-def describe_outlet(info, layout: layouts.Layout, manufacturer: str = "") -> None:
-    """Write ``layout`` into a ``pylsl.StreamInfo``'s ``<desc><channels>`` (XDF MoCap
-    convention, see ``teleop_imu.layouts``) before its outlet is created."""
-    chans = info.desc().append_child("channels")
-    for entry in layouts.channel_entries(layout):
-        ch = chans.append_child("channel")
-        for key in ("label", "type", "unit", "object"):
-            if entry[key]:
-                ch.append_child_value(key, entry[key])
-    if manufacturer:
-        info.desc().append_child("acquisition").append_child_value("manufacturer",
-                                                                   manufacturer)
 
 
 def parse_streams(text: str) -> dict[str, str]:
