@@ -338,8 +338,8 @@ class ImuLslSource(InputSource):
                         corr_at = now
                         try:
                             feed.correction_s, feed.uncertainty_s = time_correction(data, 0.05)
-                        except Exception:
-                            pass
+                        except Exception:   # no estimate yet (first one, under load)
+                            corr_at = now - 4.5   # try again in 0.5 s
                     lsl_t = float(stamps[-1]) + feed.correction_s
                     offset = pylsl.local_clock() - lsl_t
                     values = feed.layout.split(rows[-1])
