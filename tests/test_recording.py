@@ -554,6 +554,7 @@ DRIVER = textwrap.dedent("""
     import os, signal, sys, time, numpy as np
     from console import Sample
     signal.signal(signal.SIGCHLD, signal.SIG_IGN)  # reap killed sessions
+    host = os.getpid()
     for line in sys.stdin:
         path = line.strip()
         if os.fork():
@@ -568,6 +569,8 @@ DRIVER = textwrap.dedent("""
         k = 0
         q = np.linspace(0, 1, 6)
         while True:  # a 500 Hz real-time session until killed
+            if k % 50 == 0 and os.getppid() != host:  # the test ended: never outlive it
+                os._exit(0)
             now = time.monotonic_ns()
             if k % 5 == 0:
                 rec.log_sample(Sample(t_ns=now, source="hand", kind="hands",
