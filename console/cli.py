@@ -45,8 +45,23 @@ MODULE_COMMANDS = {"console": "console.app.cli", "report": "console.report",
 """Commands implemented in their own module (``configure(parser)``, ``run(args)``)."""
 
 
-def _add_common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--plugins-dir", help="load one-off plugin .py files from this folder")
+def _add_common(p: argparse.ArgumentParser, default: object = argparse.SUPPRESS) -> None:
+    """``--plugins-dir``, accepted before the subcommand and after it (a subcommand's
+    default does not overwrite the value given before it)."""
+    p.add_argument("--plugins-dir", default=default,
+                   help="load one-off plugin .py files from this folder")
+
+
+def _plugins_dir(argv: Sequence[str]) -> str | None:
+    """``--plugins-dir`` wherever it is in ``argv`` (the last one wins), before parsing:
+    plugin subcommands must be known to build the parser."""
+    found = None
+    for i, a in enumerate(argv):
+        if a == "--plugins-dir" and i + 1 < len(argv):
+            found = argv[i + 1]
+        elif a.startswith("--plugins-dir="):
+            found = a.split("=", 1)[1]
+    return found
 
 
 def _configure_run(p: argparse.ArgumentParser) -> None:
@@ -76,11 +91,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise UsageError(f"--duration must be a finite number of seconds > 0, got "
                          f"{args.duration}")
-    profile = load_profile(args.profile, overrides=args.set, plugins_dir=args.plugins_dir)
+    profile = load_profile(args.profile, overrides=args.set, registry=args.registry)
     with _StopOnSignals() as stopped:
         report = run_headless(profile, seed=args.seed, task=args.task, operator=args.operator,
                               duration_s=args.duration, realtime=args.realtime,
-                              record=args.record, plugins_dir=args.plugins_dir,
+                              record=args.record, registry=args.registry,
                               overwrite=args.overwrite, stop=stopped.is_set)
     if args.json:
         print(json.dumps(report))
@@ -142,11 +157,7 @@ def _configure_plugins(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_plugins(args: argparse.Namespace) -> int:
-    from console.plugins import registry
-
-    reg = registry(args.plugins_dir)
-    for package, problem in reg.failures.items():
-        print(f"warning: plugin package {package!r} skipped: {problem}", file=sys.stderr)
+    reg = args.registry
     rows = [info.to_dict() for info in reg.infos()]
     if args.json:
         print(json.dumps(rows))
@@ -180,7 +191,7 @@ def _cmd_profile(args: argparse.Namespace) -> int:
             print(f"{name:<20} {path}")
         return 0
     if args.action == "show":
-        profile = load_profile(args.name, plugins_dir=args.plugins_dir)
+        profile = load_profile(args.name, registry=args.registry)
         print(f"# {profile.name}: {profile.path}")
         print(_to_toml(profile.effective()))
         return 0
@@ -188,7 +199,7 @@ def _cmd_profile(args: argparse.Namespace) -> int:
     for f in args.files:
         try:
             load_profile(f if f.endswith(".toml") or "/" in f else f,
-                         plugins_dir=args.plugins_dir)
+                         registry=args.registry)
             print(f"{f}: ok")
         except ProfileError as exc:
             for line in exc.problems:
@@ -219,14 +230,22 @@ CORE = {
 }
 
 
-def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
-    """The parser; plugin subcommands are loaded only when ``argv`` asks for one."""
+def _wanted(argv: Sequence[str]) -> str | None:
+    """The subcommand ``argv`` names (its first word that is not ``--plugins-dir``'s)."""
+    return next((a for i, a in enumerate(argv) if not a.startswith("-")
+                 and (i == 0 or argv[i - 1] != "--plugins-dir")), None)
+
+
+def build_parser(argv: Sequence[str], registry: object = None) -> argparse.ArgumentParser:
+    """The parser; plugin subcommands (from ``registry``, loaded here when None) only when
+    ``argv`` asks for one."""
     parser = argparse.ArgumentParser(
         prog="teleop", description="Operator console for motion-based robot telemanipulation.",
         epilog="Schemes add their own commands (e.g. `teleop calibrate`, `teleop gestures`); "
                "`teleop plugins` lists the plugins.")
+    _add_common(parser, default=None)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    wanted = next((a for a in argv if not a.startswith("-")), None)
+    wanted = _wanted(argv)
     for name, help_text in CORE_COMMANDS.items():
         extra = {"epilog": RUN_EXIT_CODES,
                  "formatter_class": argparse.RawDescriptionHelpFormatter} if name == "run" else {}
@@ -240,9 +259,12 @@ def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
             except ModuleNotFoundError:
                 pass  # reported when the command runs
     if wanted is not None and wanted not in CORE_COMMANDS:
-        from console.plugins import registry
+        if registry is None:
+            from console.plugins import registry as load
 
-        for name, (help_text, configure, _, _pkg) in sorted(registry().commands.items()):
+            registry = load(_plugins_dir(argv))
+        for name, (help_text, configure, _, _pkg) in sorted(
+                registry.commands.items()):  # type: ignore[attr-defined]
             p = sub.add_parser(name, help=help_text, description=help_text)
             _add_common(p)
             configure(p)
@@ -255,11 +277,17 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        parser = build_parser(argv)
+        reg = None
+        wanted = _wanted(argv)
+        if wanted is not None and wanted not in CORE_COMMANDS:
+            reg = _registry(_plugins_dir(argv))
+        parser = build_parser(argv, reg)
         args = parser.parse_args(argv)
         if args.command is None:
             parser.print_help()
             return EXIT_USAGE
+        # the one registry of this command, handed down (args.registry)
+        args.registry = reg if reg is not None else _registry(args.plugins_dir)
         if args.command in CORE:
             return CORE[args.command][1](args)
         if args.command in MODULE_COMMANDS:
@@ -268,9 +296,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             except ModuleNotFoundError as exc:
                 raise ConsoleError(f"`teleop {args.command}` is not available: {exc}") from None
             return int(module.run(args) or 0)
-        from console.plugins import registry
-
-        return int(registry().commands[args.command][2](args) or 0)
+        return int(args.registry.commands[args.command][2](args) or 0)
     except ProfileError as exc:
         for line in exc.problems:
             print(line, file=sys.stderr)
@@ -289,6 +315,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+
+
+def _registry(plugins_dir: str | None) -> object:
+    """The registry for ``plugins_dir``; one warning line per skipped plugin package."""
+    from console.plugins import registry
+
+    reg = registry(plugins_dir)
+    for line in reg.warnings():
+        print(line, file=sys.stderr)
+    return reg
 
 
 if __name__ == "__main__":

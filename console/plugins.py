@@ -6,6 +6,10 @@ allow-list, ``TELEOP_DISABLE_PLUGINS`` a block-list; ``plugins_dir`` loads every
 ``*.py`` in a folder. A broken plugin package is a warning and is skipped, unless a
 profile asks for something it would have provided: then ``Registry.get`` raises an error
 naming the package and its import error. Two classes registering one name is an error.
+
+``teleop`` builds one ``Registry`` in ``cli.main`` (``registry(plugins_dir)``) and hands it
+down; a registry remembers its ``plugins_dir`` so a profile loaded with it, and the engine
+process started for that profile, load the same plugins.
 """
 
 from __future__ import annotations
@@ -24,7 +28,16 @@ import pluggy
 
 from console import hookspecs
 from console.errors import PluginError
-from console.interfaces import KINDS, Option, Plugin
+from console.interfaces import (
+    KINDS,
+    FeedbackSink,
+    InputSource,
+    Mapper,
+    Option,
+    Plugin,
+    RobotBackend,
+    Task,
+)
 
 GROUP = "teleop"
 HOOKS = {
@@ -67,6 +80,38 @@ class Registry:
     commands: dict[str, tuple[str, Any, Any, str]] = field(default_factory=dict)
     """Subcommand name -> (help, configure(parser), run(args) -> int, package)."""
     pm: pluggy.PluginManager | None = None
+    plugins_dir: str | None = None
+    """The one-off plugin folder this registry loaded (None: entry points only)."""
+
+    @property
+    def hook(self) -> Any:
+        """``pm.hook``: call a hook as ``registry.hook.session_started(session=...)``."""
+        assert self.pm is not None
+        return self.pm.hook
+
+    def get_input_source(self, name: str) -> type[InputSource]:
+        """The ``InputSource`` class registered as ``name``."""
+        return self.get("input", name)  # type: ignore[return-value]
+
+    def get_mapper(self, name: str) -> type[Mapper]:
+        """The ``Mapper`` class registered as ``name``."""
+        return self.get("mapper", name)  # type: ignore[return-value]
+
+    def get_backend(self, name: str) -> type[RobotBackend]:
+        """The ``RobotBackend`` class registered as ``name``."""
+        return self.get("backend", name)  # type: ignore[return-value]
+
+    def get_task(self, name: str) -> type[Task]:
+        """The ``Task`` class registered as ``name``."""
+        return self.get("task", name)  # type: ignore[return-value]
+
+    def get_feedback_sink(self, name: str) -> type[FeedbackSink]:
+        """The ``FeedbackSink`` class registered as ``name``."""
+        return self.get("feedback", name)  # type: ignore[return-value]
+
+    def warnings(self) -> list[str]:
+        """One line per plugin package that was skipped (for stderr)."""
+        return [f"warning: plugin package {p!r} skipped: {e}" for p, e in self.failures.items()]
 
     def infos(self) -> list[PluginInfo]:
         """All plugins, by kind then name."""
@@ -137,7 +182,8 @@ def load(plugins_dir: str | Path | None = None) -> Registry:
     """
     pm = pluggy.PluginManager(GROUP)
     pm.add_hookspecs(hookspecs)
-    reg = Registry(pm=pm)
+    reg = Registry(pm=pm, plugins_dir=None if plugins_dir is None
+                   else str(Path(plugins_dir).resolve()))
     allow = _env_list("TELEOP_LOAD_PLUGINS")
     block = _env_list("TELEOP_DISABLE_PLUGINS") or set()
     modules: list[tuple[str, Any]] = []
@@ -171,8 +217,13 @@ def load(plugins_dir: str | Path | None = None) -> Registry:
             continue
         for impl in pm.hook.register_cli_commands.get_hookimpls():
             if impl.plugin is module:
-                impl.function(register=lambda name, help, configure, run, p=package:
-                              _add_command(reg, name, help, configure, run, p))
+                try:
+                    impl.function(register=lambda name, help, configure, run, p=package:
+                                  _add_command(reg, name, help, configure, run, p))
+                except PluginError:
+                    raise
+                except Exception as exc:  # its commands are missing; the others work
+                    reg.failures[package] = f"{package}: register_cli_commands raised {_short(exc)}"
         for kind, hook in HOOKS.items():
             impls = [i for i in getattr(pm.hook, hook).get_hookimpls() if i.plugin is module]
             for impl in impls:
@@ -189,8 +240,8 @@ _cached: dict[str, Registry] = {}
 
 
 def registry(plugins_dir: str | Path | None = None) -> Registry:
-    """The process-wide registry (loaded once per ``plugins_dir``)."""
-    key = str(plugins_dir or "")
+    """The process-wide registry (loaded once per ``plugins_dir``, as an absolute path)."""
+    key = str(Path(plugins_dir).resolve()) if plugins_dir else ""
     if key not in _cached:
         _cached[key] = load(plugins_dir)
     return _cached[key]

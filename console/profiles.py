@@ -94,6 +94,9 @@ class Profile:
     operator: dict[str, Any]
     ui: dict[str, Any]
     ui_keys: dict[str, str]
+    plugins_dir: str | None = None
+    """The one-off plugin folder of the registry that validated it: the engine process
+    loads the same plugins (None: entry points only)."""
 
     @property
     def sha256(self) -> str:
@@ -115,24 +118,28 @@ class Profile:
             "ui": {**self.ui, "keys": dict(self.ui_keys)},
         }
 
-    def with_task(self, task: str) -> Profile:
-        """The same profile with another task (its default options)."""
-        return replace(self, task=_spec_defaults("task", task))
+    def with_task(self, task: str, registry: Any = None) -> Profile:
+        """The same profile with another task (its default options), found in ``registry``
+        (default: the one for ``plugins_dir``)."""
+        return replace(self, task=self._spec_defaults("task", task, registry))
 
-    def with_operator(self, source: str) -> Profile:
+    def with_operator(self, source: str, registry: Any = None) -> Profile:
         """The same profile with every input source replaced by ``source`` (defaults)."""
-        return replace(self, inputs={"operator": _spec_defaults("input", source)})
+        return replace(self, inputs={"operator": self._spec_defaults("input", source,
+                                                                     registry)})
 
+    def _spec_defaults(self, kind: str, name: str, registry: Any) -> PluginSpec:
+        if registry is None:
+            from console.plugins import registry as load
 
-def _spec_defaults(kind: str, name: str) -> PluginSpec:
-    from console.plugins import registry
-
-    cls = registry().get(kind, name)
-    options = {o.name: o.default for o in cls.options}
-    problems = cls.validate(dict(options))
-    if problems:  # e.g. ``--operator replay``: no file to replay
-        raise ProfileError([f"{kind} {name!r} with its default options: {p}" for p in problems])
-    return PluginSpec(name, options)
+            registry = load(self.plugins_dir)
+        cls = registry.get(kind, name)
+        options = {o.name: o.default for o in cls.options}
+        problems = cls.validate(dict(options))
+        if problems:  # e.g. ``--operator replay``: no file to replay
+            raise ProfileError([f"{kind} {name!r} with its default options: {p}"
+                                for p in problems])
+        return PluginSpec(name, options)
 
 
 # ---------------------------------------------------------------------------- lookup
@@ -244,21 +251,24 @@ def default_profile() -> str:
 
 def load_profile(name_or_path: str | Path | None = None, *,
                  overrides: list[str] | None = None, plugins_dir: str | Path | None = None,
-                 ) -> Profile:
+                 registry: Any = None) -> Profile:
     """Read and validate a profile.
 
     Args:
         name_or_path: a profile name or a ``.toml`` path; None = the embedded default.
         overrides: ``section.key=value`` strings (TOML values) applied before validation,
             e.g. ``mapper.eps_l=4``.
-        plugins_dir: extra one-off plugin folder.
+        plugins_dir: extra one-off plugin folder (when no ``registry`` is given).
+        registry: the ``console.plugins.Registry`` to validate against (``teleop`` hands
+            down the one it built); default: the one for ``plugins_dir``.
 
     Raises:
         ProfileError: with every ``FILE:LINE: message`` problem.
     """
     path = resolve(name_or_path if name_or_path is not None else default_profile())
     text = read_profile_text(path)
-    return parse_profile(text, path=path, overrides=overrides, plugins_dir=plugins_dir)
+    return parse_profile(text, path=path, overrides=overrides, plugins_dir=plugins_dir,
+                         registry=registry)
 
 
 _TOML_LINE = re.compile(r"at line (\d+)")
@@ -266,7 +276,7 @@ _TOML_LINE = re.compile(r"at line (\d+)")
 
 def parse_profile(text: str, *, path: Path | None = None, name: str | None = None,
                   overrides: list[str] | None = None,
-                  plugins_dir: str | Path | None = None) -> Profile:
+                  plugins_dir: str | Path | None = None, registry: Any = None) -> Profile:
     """Validate profile text (see ``load_profile``)."""
     label = str(path) if path else "<profile>"
     text = text.removeprefix("\ufeff")  # a UTF-8 byte-order mark, as Windows editors write
@@ -285,7 +295,11 @@ def parse_profile(text: str, *, path: Path | None = None, name: str | None = Non
         key = _apply_override(data, item, problems)
         if key:
             overridden[key] = item
-    v = _Validator(label, lines, problems, plugins_dir, overridden)
+    if registry is None:
+        from console.plugins import registry as load
+
+        registry = load(plugins_dir)
+    v = _Validator(label, lines, problems, registry, overridden)
     try:
         profile = v.profile(data, name or (path.stem if path else "profile"), path, text)
     except RecursionError:
@@ -382,12 +396,11 @@ def _did_you_mean(word: str, choices: list[str]) -> str:
 
 class _Validator:
     def __init__(self, label: str, lines: _LineIndex, problems: list[str],
-                 plugins_dir: str | Path | None,
+                 registry: Any,
                  overridden: dict[tuple[str, ...], str] | None = None) -> None:
         self.label, self.lines, self.problems = label, lines, problems
-        self.plugins_dir = plugins_dir
+        self.registry = registry
         self.overridden = overridden or {}
-        self._registry: Any = None
 
     def err(self, path: tuple[str, ...], message: str) -> None:
         """One problem at ``path``: ``--set ITEM: message`` when ``--set`` gave that value,
@@ -397,14 +410,6 @@ class _Validator:
             self.problems.append(f"--set {item}: {message}")
         else:
             self.problems.append(f"{self.label}:{self.lines.line(*path)}: {message}")
-
-    @property
-    def registry(self) -> Any:
-        if self._registry is None:
-            from console.plugins import registry
-
-            self._registry = registry(self.plugins_dir)
-        return self._registry
 
     def profile(self, data: dict, name: str, path: Path | None, text: str) -> Profile | None:
         for key in data:
@@ -450,7 +455,8 @@ class _Validator:
         return Profile(name=name, path=path, text=text, inputs=inputs, mapper=specs["mapper"],
                        backend=specs["backend"], task=specs["task"], feedback=feedback,
                        safety=SafetyConfig.from_options(fixed["safety"]), engine=fixed["engine"],
-                       operator=fixed["operator"], ui=ui_opts, ui_keys=ui_keys)
+                       operator=fixed["operator"], ui=ui_opts, ui_keys=ui_keys,
+                       plugins_dir=self.registry.plugins_dir)
 
     def table(self, data: dict, section: str) -> dict:
         value = data.get(section, {})

@@ -182,8 +182,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def replay_plan(file: str | Path, *, profile: str | None = None,
-                overrides: list[str] | None = None) -> dict[str, Any]:
-    """What a replay of ``file`` will run: the profile, seed, duration and the original.
+                overrides: list[str] | None = None, registry: Any = None) -> dict[str, Any]:
+    """What a replay of ``file`` will run: the profile, seed, duration and the original;
+    ``registry``: the plugins to run it with (default: entry points only).
 
     Raises:
         ConsoleError: the recording lacks what a replay needs (profile, samples), or the
@@ -207,14 +208,15 @@ def replay_plan(file: str | Path, *, profile: str | None = None,
             raise RecordingError(f"{file}: the recording holds no profile text "
                                  "(damaged session metadata?); give --profile")
         prof = parse_profile(text, name=s.get("profile_name") or "recorded",
-                             overrides=[*recorded_overrides, *(overrides or [])])
+                             overrides=[*recorded_overrides, *(overrides or [])],
+                             registry=registry)
     else:
-        prof = load_profile(profile, overrides=list(overrides or []))
+        prof = load_profile(profile, overrides=list(overrides or []), registry=registry)
     results = rec.results()
     original = results[-1] if results else None
     task = s.get("task") or (original or {}).get("task")
     if task and task != prof.task.plugin and profile is None:
-        prof = prof.with_task(task)
+        prof = prof.with_task(task, registry)
     commands = recorded_commands(rec)
     recorded_roles = sorted({smp.source for _, smp in rec.samples()}
                             - ({"keyboard"} if commands else set()))
@@ -387,7 +389,8 @@ def run(args: argparse.Namespace) -> int:
     """Replay one recording; print both results. Exit 0 (a difference is a finding)."""
     from console.engine import run_headless
 
-    plan = replay_plan(args.file, profile=args.profile, overrides=args.set)
+    plan = replay_plan(args.file, profile=args.profile, overrides=args.set,
+                       registry=getattr(args, "registry", None))
     out = Path(args.record) if args.record else default_output(args.file, args.profile,
                                                                 args.set)
     if os.path.realpath(out) == os.path.realpath(args.file):  # (a link loop: no error)

@@ -238,11 +238,12 @@ def run(args: argparse.Namespace, executor: Executor | None = None) -> int:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
     from console.profiles import load_profile
 
-    load_profile(args.profile, plugins_dir=getattr(args, "plugins_dir", None))  # fail early
+    # fail early; the trials (maybe in other processes) load the same plugins_dir
+    checked = load_profile(args.profile, plugins_dir=getattr(args, "plugins_dir", None),
+                           registry=getattr(args, "registry", None))
     out = Path(args.out or f"study-{Path(args.profile).stem}")
     _output_folder(out)
-    specs = plan(args.profile, args.task, args.grid, args.seeds, out,
-                 getattr(args, "plugins_dir", None))
+    specs = plan(args.profile, args.task, args.grid, args.seeds, out, checked.plugins_dir)
     outcomes: dict[str, dict[str, Any]] = {}
     todo = []
     for s in specs:

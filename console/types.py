@@ -413,7 +413,8 @@ class Snapshot:
         t_ns: engine time. mode: FSM state name. safety: governor status.
         gesture: latest gesture reading (None for schemes without gestures).
         scales: active scale factors by name, in display order (e.g. eps_a, eps_l or s).
-        force, torque: wrench in ``B`` (N, N·m). vibration_hz: feedback per axis.
+        force, torque: wrench in ``B`` (N, N·m). vibration_hz: the first feedback sink's
+        output per axis (Hz). feedback: every sink's output by role, in profile order.
         eef: TCP position (m). target: the operator's commanded target position, if any.
         objects: object positions (m). goals: goal areas ``[x, y, z, r]``.
         sources: per-source health. tick_p99_us: recent tick p99 (µs).
@@ -435,6 +436,7 @@ class Snapshot:
     force: tuple[float, float, float] = (0.0, 0.0, 0.0)
     torque: tuple[float, float, float] = (0.0, 0.0, 0.0)
     vibration_hz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    feedback: tuple[tuple[str, tuple[float, float, float]], ...] = ()
     eef: tuple[float, float, float] = (0.0, 0.0, 0.0)
     target: tuple[float, float, float] | None = None
     objects: tuple[tuple[str, tuple[float, float, float]], ...] = ()

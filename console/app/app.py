@@ -85,6 +85,8 @@ class TeleopApp(App[int]):
         seed: session seed. record: MCAP path, True (a new file in the user's
             ``recordings/``) or None / False (no recording).
         viewer: also ask the engine for MuJoCo's passive viewer (see ``console.app.cli``).
+        registry: the plugin registry profiles are loaded with (``teleop`` hands down its
+            own, so ``--plugins-dir`` reaches the engine); default: entry points only.
     """
 
     CSS_PATH = "console.tcss"
@@ -97,8 +99,10 @@ class TeleopApp(App[int]):
 
     def __init__(self, profile: Profile | str | Path | None = None, *,
                  engine: str | EngineHandle = "process", seed: int | None = None,
-                 record: str | Path | bool | None = None, viewer: bool = False) -> None:
+                 record: str | Path | bool | None = None, viewer: bool = False,
+                 registry: Any = None) -> None:
         super().__init__()
+        self.registry = registry
         self.transport = engine if isinstance(engine, str) else "attached"
         self.handle: EngineHandle | None = None if isinstance(engine, str) else engine
         self.seed = seed
@@ -134,7 +138,7 @@ class TeleopApp(App[int]):
             self.profile = profile
         else:
             try:
-                self.profile = load_profile(profile)
+                self.profile = load_profile(profile, registry=self.registry)
             except ProfileError as exc:
                 self.problems = list(exc.problems)
                 return
@@ -349,7 +353,7 @@ class TeleopApp(App[int]):
                         severity="warning")
             return
         try:
-            profile = load_profile(path)
+            profile = load_profile(path, registry=self.registry)
         except ProfileError as exc:
             self.dashboard.set_banner(f"profile {path} is invalid; staying on "
                                       f"{self.profile.name if self.profile else '?'}:\n"
@@ -416,7 +420,8 @@ class TeleopApp(App[int]):
 
 def create_app(profile: Profile | str | Path | None = None, *,
                engine: str | EngineHandle = "process", seed: int | None = None,
-               record: str | Path | bool | None = None, viewer: bool = False) -> TeleopApp:
+               record: str | Path | bool | None = None, viewer: bool = False,
+               registry: Any = None) -> TeleopApp:
     """The console app, ready to ``run()`` or ``run_test()``.
 
     Args:
@@ -425,5 +430,7 @@ def create_app(profile: Profile | str | Path | None = None, *,
             (a thread here, for tests) or an engine handle to attach to.
         seed: session seed. record: MCAP path, True for a new file, None for none.
         viewer: ask for MuJoCo's passive viewer.
+        registry: the plugin registry (``console.plugins.Registry``) profiles load with.
     """
-    return TeleopApp(profile, engine=engine, seed=seed, record=record, viewer=viewer)
+    return TeleopApp(profile, engine=engine, seed=seed, record=record, viewer=viewer,
+                     registry=registry)

@@ -54,7 +54,8 @@ def run(args: argparse.Namespace) -> int:
     if note:
         print(f"teleop console: {note}", file=sys.stderr)
     app = create_app(args.profile, engine="process", seed=args.seed,
-                     record=True if args.record else None, viewer=viewer)
+                     record=True if args.record else None, viewer=viewer,
+                     registry=getattr(args, "registry", None))
     app.run()
     if app.problems:
         print(f"teleop console: {app.profile_source}: invalid profile; nothing was started",

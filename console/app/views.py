@@ -233,13 +233,16 @@ class ForcesView:
     vibration_hz: tuple[float, float, float] = (0.0, 0.0, 0.0)
     f_threshold_n: float = 40.0
     f_max_n: float = 70.0
+    feedback: tuple[tuple[str, tuple[int, ...]], ...] = ()
+    """With two sinks or more: each sink's output by role (Hz, rounded)."""
 
     @classmethod
     def from_snapshot(cls, snap: Snapshot) -> ForcesView:
         """The forces panel's view of ``snap`` (values rounded to 0.1 N / 1 Hz for display)."""
+        sinks = tuple((r, tuple(round(v) for v in hz)) for r, hz in snap.feedback)
         return cls(tuple(round(f, 1) for f in snap.force),
                    tuple(round(v) for v in snap.vibration_hz),
-                   snap.f_threshold_n, snap.f_max_n)
+                   snap.f_threshold_n, snap.f_max_n, sinks if len(sinks) > 1 else ())
 
 
 def force_bar(value: float, f_threshold: float, f_max: float, cells: int) -> Text:
@@ -287,9 +290,9 @@ def render_forces(view: ForcesView, width: int = 40) -> Text:
     text.append(f"╎ gate {view.f_threshold_n:g} N  ", style="yellow")
     text.append(f"┃ stop {view.f_max_n:g} N", style="red")
     text.append("\n")
-    vx, vy, vz = view.vibration_hz
-    text.append("vibration ", style="dim")
-    text.append(f"x {vx:g} Hz  y {vy:g} Hz  z {vz:g} Hz")
+    for i, (role, (vx, vy, vz)) in enumerate(view.feedback or (("", view.vibration_hz),)):
+        text.append(("\n" if i else "") + (f"{role} " if role else "vibration "), style="dim")
+        text.append(f"x {vx:g} Hz  y {vy:g} Hz  z {vz:g} Hz")
     return text
 
 

@@ -83,7 +83,8 @@ class Outputs:
             t_ns=self.now_ns, mode=self.fsm.mode.value, safety=self.safety, gesture=gesture,
             scales=tuple(self.mapper.scales().items()),
             force=tuple(float(x) for x in st.force), torque=tuple(float(x) for x in st.torque),
-            vibration_hz=self.vibration, eef=tuple(float(x) for x in st.position),
+            vibration_hz=self.vibration, feedback=tuple(self.feedback.items()),
+            eef=tuple(float(x) for x in st.position),
             target=cmd_target,
             objects=tuple((k, tuple(float(x) for x in v[:3])) for k, v in
                           (view.objects.items() if view else ())),
@@ -135,6 +136,8 @@ class Outputs:
                 "task": self.profile.task.plugin, "mapper": self.profile.mapper.plugin,
                 "operator": str(self.profile.operator.get("name", "")),
                 "inputs": ",".join(f"{r}={s.plugin}" for r, s in self.profile.inputs.items()),
+                "feedback": ",".join(f"{r}={s.plugin}"
+                                     for r, s in self.profile.feedback.items()),
                 "profile_sha256": self.profile.sha256, "seed": str(self.seed),
                 "versions": versions, "period_s": str(self.period_s),
                 "effective_profile": self.profile.effective()}  # replays --set/--task runs

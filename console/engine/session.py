@@ -31,9 +31,12 @@ except ImportError:  # pragma: no cover - not Linux
 from console.engine.commands import CommandKind, OperatorCommand
 from console.engine.outputs import RING, Outputs
 from console.engine.realtime import IdleLatencyRequest, claim_core, claim_fifo, loop_core
+from console.engine.sinks import log_other_sinks
 from console.errors import ConsoleError, EngineError
 from console.interfaces import InputSource, Mapper, PluginContext, Task
 from console.modes import ModeMachine
+from console.plugins import Registry
+from console.plugins import registry as load_registry
 from console.profiles import PluginSpec, Profile, user_dir
 from console.safety import Governor
 from console.types import (
@@ -92,11 +95,10 @@ class Session(Outputs):
                  record: str | Path | None = None, realtime: bool = False,
                  stage_timing: bool = False, plugins_dir: str | Path | None = None,
                  own_process: bool = False, recorded: Mapping[str, bytes] | None = None,
-                 core: int | None = None, overwrite: bool = False) -> None:
-        from console.plugins import registry
-
+                 core: int | None = None, overwrite: bool = False,
+                 registry: Registry | None = None) -> None:
         self.profile = profile
-        self.registry = registry(plugins_dir)
+        self.registry = registry or load_registry(plugins_dir or profile.plugins_dir)
         self.seed = int(profile.engine["seed"] if seed is None else seed)
         self.period_s = float(profile.engine["period_s"])
         self.period_ns = int(round(self.period_s * 1e9))
@@ -124,6 +126,10 @@ class Session(Outputs):
         self.safety = SafetyStatus()
         self.latest: dict[str, Sample] = {}
         self.vibration = (0.0, 0.0, 0.0)
+        """The first feedback sink's output (Hz per axis of ``B``); all: ``feedback``."""
+        self.feedback: dict[str, tuple[float, float, float]] = dict.fromkeys(
+            self.sinks, (0.0, 0.0, 0.0))
+        """Each feedback sink's latest output by role (Hz per axis of ``B``)."""
         self.keyboard = False
         self._kb: tuple[InputSource, Mapper] | None = None
         self.ticks = 0
@@ -225,9 +231,8 @@ class Session(Outputs):
                 "twist": zero.twist, "gripper": zero.gripper, "code": self.safety.code.name})
 
     def _hook(self, name: str, **kwargs: Any) -> None:
-        pm = self.registry.pm
-        if pm is not None:
-            getattr(pm.hook, name)(**kwargs)
+        if self.registry.pm is not None:
+            getattr(self.registry.hook, name)(**kwargs)
 
     def _trial_rng(self) -> np.random.Generator:
         return np.random.default_rng([self.seed, self.trial])
@@ -448,7 +453,9 @@ class Session(Outputs):
             fb = self._call(f"feedback {role}", sink.feed, new_state.force, new_state.torque,
                             self.safety)
             if fb is not None:
-                self.vibration = tuple(float(x) for x in fb.vibration_hz)
+                self.feedback[role] = tuple(float(x) for x in fb.vibration_hz)
+        if self.feedback:
+            self.vibration = next(iter(self.feedback.values()))
 
     def _record(self, now_ns: int, cmd: Command, governed: Command,
                 new_state: RobotState) -> None:
@@ -458,6 +465,8 @@ class Session(Outputs):
         if rec is not None:
             rec.log_tick(now_ns, cmd, governed, self.safety.code, new_state,
                          self.vibration if self.sinks else None, self.ticks % 10 == 0)
+            if len(self.feedback) > 1:
+                log_other_sinks(rec, now_ns, self.feedback)
             if rec.error and Status.PLUGIN_FAULT not in self.governor.latched:
                 self._fault(f"recording failed: {rec.error}")
 
@@ -693,17 +702,21 @@ def run_headless(profile: Profile, *, seed: int | None = None, task: str | None 
                  plugins_dir: str | Path | None = None,
                  recorded: Mapping[str, bytes] | None = None,
                  overwrite: bool = False,
-                 stop: Callable[[], bool] | None = None) -> dict[str, Any]:
+                 stop: Callable[[], bool] | None = None,
+                 registry: Registry | None = None) -> dict[str, Any]:
     """Run one trial without a UI and return the report (the ``teleop run --json`` object);
     ``recorded``: the attachments of the recording a replay replays; ``overwrite``: the
     recording may replace an existing file; ``stop``: polled once per tick, True ends the
-    trial early (the run then closes as at its end)."""
+    trial early (the run then closes as at its end); ``registry``: the plugins (default:
+    the one for ``plugins_dir``, or the profile's)."""
+    if registry is None:
+        registry = load_registry(plugins_dir or profile.plugins_dir)
     if task:
-        profile = profile.with_task(task)
+        profile = profile.with_task(task, registry)
     if operator:
-        profile = profile.with_operator(operator)
+        profile = profile.with_operator(operator, registry)
     session = Session(profile, seed=seed, record=record, realtime=realtime,
-                      plugins_dir=plugins_dir, recorded=recorded, overwrite=overwrite)
+                      registry=registry, recorded=recorded, overwrite=overwrite)
     try:
         session.open()
         if realtime:

@@ -210,6 +210,20 @@ class Recording:
         out.extend(pending)
         return out
 
+    def feedback(self) -> dict[str, list[tuple[int, list[float]]]]:
+        """Each feedback sink's output by role: (log time ns, [Hz x, y, z in B]) in file
+        order. A message without ``sink`` is the first sink's (``console.engine.sinks``)."""
+        first = self.session.get("feedback", "").split(",")[0].partition("=")[0]
+        if not first:  # recordings before the feedback metadata
+            with contextlib.suppress(ValueError, TypeError, AttributeError):
+                first = next(iter(json.loads(self.session.get("effective_profile", "{}"))
+                                  .get("feedback", {})), "")
+        out: dict[str, list[tuple[int, list[float]]]] = {}
+        for m in self.messages(["/feedback/vibration"]):
+            role = m.payload.get("sink") or first or "feedback"
+            out.setdefault(str(role), []).append((m.log_time_ns, m.payload.get("vibration_hz")))
+        return out
+
     def results(self) -> list[dict]:
         """The ``/trial/result`` payloads in order."""
         return [m.payload for m in self.messages(["/trial/result"])]

@@ -86,8 +86,10 @@ _JOINTS = _obj("teleop.JointState", "Joint positions (rad) and velocities (rad/s
                gripper={"type": "number", "description": "gripper opening (m)"})
 _WRENCH = _obj("teleop.Wrench", "What the environment exerts on the tool, in B",
                force={**_VEC3, "description": "N"}, torque={**_VEC3, "description": "N·m"})
-_VIBRATION = _obj("teleop.Vibration", "Vibrotactile frequency per axis x, y, z of B (Hz)",
-                  vibration_hz=_VEC3)
+_VIBRATION = _obj("teleop.Vibration", "Vibrotactile frequency per axis x, y, z of B (Hz) "
+                  "rendered by one feedback sink: sink (its role) is absent for the first "
+                  "sink of the session's feedback metadata", vibration_hz=_VEC3,
+                  sink={"type": "string", "description": "the sink's role in the profile"})
 _TRUTH = _obj("teleop.OperatorTruth", "The simulated operator's true hand pose (motion "
               "capture): position (m) and orientation [w, x, y, z] in frame_id",
               frame_id={"type": "string"}, position=_VEC3,
@@ -132,7 +134,8 @@ enums, frozen dataclasses):
 - ``/command/*``: ``{"twist", "gripper", "reanchor"}`` or a ``console.Command``;
   ``/safety``: a ``SafetyStatus`` or its fields; ``/gesture``: a ``GestureReading``.
 - ``/robot/joint_states``: ``{"position", "velocity", "gripper"}``; ``/robot/wrench``:
-  ``{"force", "torque"}``; ``/feedback/vibration``: ``{"vibration_hz"}``;
+  ``{"force", "torque"}``; ``/feedback/vibration``: ``{"vibration_hz"}`` (the first sink),
+  ``{"vibration_hz", "sink"}`` (the others, by role);
   ``/operator/truth``: ``{"position", "orientation", "frame_id"}``;
   ``/trial/events``: ``{"event", "trial", ...}``; ``/trial/result``:
   ``{"trial", "scale", "result": TrialResult | dict, ...}``.
