@@ -21,6 +21,7 @@ _EXPORTS = {
                       "SourceHealth", "Status", "TaskSetup", "TaskStatus", "TaskView",
                       "TrialResult"),
     "console.plausibility": ("SampleBounds", "check_sample"),
+    "console.scales": ("ScaleSpec",),
     "console.profiles": ("load_profile", "user_dir"),
     "console.trials": ("ForceStats",),
     "console.ik": ("ArmKinematics", "IKParams", "ik_step"),

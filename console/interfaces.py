@@ -17,6 +17,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from console.plausibility import SampleBounds
+from console.scales import ScaleSpec
 from console.types import (
     Command,
     Feedback,
@@ -142,6 +143,9 @@ class InputSource(Plugin, abc.ABC):
     """
 
     kind: ClassVar[str] = ""
+    display_name: ClassVar[str] = ""
+    """How the dashboard's status panel names this source (e.g. ``"Leap Motion"``);
+    "" shows the plugin's ``name``."""
     bounds: ClassVar[SampleBounds | None] = None
     """The physical range of this source's samples (``console.SampleBounds``): per value
     key its range, unit quaternions, the fastest change a person or the device can make,
@@ -192,6 +196,11 @@ class Mapper(Plugin, abc.ABC):
     Origins are re-anchored on ``reset``, on leaving CLUTCH and on every mode change, so
     a command never jumps.
     """
+
+    scale_specs: ClassVar[tuple[ScaleSpec, ...]] = ()
+    """The scales ``scales()`` can return, declared (``console.ScaleSpec``: name, label,
+    step or ladder, range, default keys): the dashboard's scale keys and scales panel and
+    a profile's ``[ui.keys]`` read them. A scale without a spec is shown, never stepped."""
 
     @abc.abstractmethod
     def reset(self, state: RobotState) -> None:
@@ -269,6 +278,10 @@ class RobotBackend(Plugin, abc.ABC):
 
 class Task(Plugin, abc.ABC):
     """A trial: its setup, its scoring, and what an operator may see."""
+
+    result_fields: ClassVar[tuple[tuple[str, str], ...]] = ()
+    """The task's own figures in ``TrialResult.metrics`` (beyond the common fields), as
+    (metric key, column heading): ``teleop report``'s scoreboard shows them in this order."""
 
     @abc.abstractmethod
     def reset(self, rng: np.random.Generator) -> TaskSetup:

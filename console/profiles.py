@@ -47,11 +47,11 @@ UI_OPTIONS = (
 )
 DEFAULT_KEYS = {
     "estop": "space", "recover": "r", "trial": "t", "switch_profile": "p",
-    "eps_a_down": "left_square_bracket", "eps_a_up": "right_square_bracket",
-    "eps_l_down": "left_curly_bracket", "eps_l_up": "right_curly_bracket",
-    "s_down": "minus", "s_up": "equals_sign", "clutch": "c", "keyboard": "k", "quit": "q",
+    "clutch": "c", "keyboard": "k", "quit": "q",
 }
-"""Dashboard binding id -> default key (Textual key names); ``[ui.keys]`` remaps them."""
+"""The dashboard's own binding id -> default key (Textual key names). The mapper's scale
+keys (``<scale>_down`` / ``<scale>_up``) come from its ``scale_specs``; ``[ui.keys]``
+remaps both."""
 
 PLUGIN_SECTIONS = {"mapper": "mapper", "backend": "backend", "task": "task"}
 MULTI_SECTIONS = {"input": "input", "feedback": "feedback"}
@@ -437,12 +437,12 @@ class _Validator:
             self.err(("ui", "keys"), "[ui.keys] must be a table of binding = \"key\"")
             ui.pop("keys")
         ui_opts = self.options(("ui",), ui, UI_OPTIONS)
-        ui_keys = dict(DEFAULT_KEYS)
+        ui_keys = {**DEFAULT_KEYS, **self.scale_keys(specs.get("mapper"))}
         for bid, key in keys.items():
-            if bid not in DEFAULT_KEYS:
+            if bid not in ui_keys:
                 self.err(("ui", "keys", bid), f"unknown binding {bid!r}"
-                         f"{_did_you_mean(bid, list(DEFAULT_KEYS))} (bindings: "
-                         f"{', '.join(DEFAULT_KEYS)})")
+                         f"{_did_you_mean(bid, list(ui_keys))} (bindings: "
+                         f"{', '.join(ui_keys)})")
             elif not isinstance(key, str) or not key:
                 self.err(("ui", "keys", bid), f"ui.keys.{bid} must be a key name string")
             else:
@@ -457,6 +457,17 @@ class _Validator:
                        safety=SafetyConfig.from_options(fixed["safety"]), engine=fixed["engine"],
                        operator=fixed["operator"], ui=ui_opts, ui_keys=ui_keys,
                        plugins_dir=self.registry.plugins_dir)
+
+    def scale_keys(self, mapper: PluginSpec | None) -> dict[str, str]:
+        """The mapper's scale bindings (``ScaleSpec.bindings``), by its declarations."""
+        if mapper is None:
+            return {}
+        try:
+            cls = self.registry.get("mapper", mapper.plugin)
+        except PluginError:
+            return {}
+        return {bid: key for spec in getattr(cls, "scale_specs", ())
+                for bid, key in spec.bindings().items()}
 
     def table(self, data: dict, section: str) -> dict:
         value = data.get(section, {})

@@ -413,6 +413,7 @@ class Snapshot:
         t_ns: engine time. mode: FSM state name. safety: governor status.
         gesture: latest gesture reading (None for schemes without gestures).
         scales: active scale factors by name, in display order (e.g. eps_a, eps_l or s).
+        scale_specs: the mapper's ``console.ScaleSpec`` declarations of them.
         force, torque: wrench in ``B`` (N, N·m). vibration_hz: the first feedback sink's
         output per axis (Hz). feedback: every sink's output by role, in profile order.
         eef: TCP position (m). target: the operator's commanded target position, if any.
@@ -433,6 +434,7 @@ class Snapshot:
     safety: SafetyStatus = field(default_factory=SafetyStatus)
     gesture: GestureReading | None = None
     scales: tuple[tuple[str, float], ...] = ()
+    scale_specs: tuple[Any, ...] = ()
     force: tuple[float, float, float] = (0.0, 0.0, 0.0)
     torque: tuple[float, float, float] = (0.0, 0.0, 0.0)
     vibration_hz: tuple[float, float, float] = (0.0, 0.0, 0.0)

@@ -290,12 +290,11 @@ async def test_scale_keys_step_the_mapper_scales(mapper, tmp_path):
             "eps_l": ("left_curly_bracket", "right_curly_bracket"), "s": ("minus", "equals_sign")}
     async with app.run_test(size=(100, 30)) as pilot:
         await started(pilot)
-        from console.app.views import step_scale
-
+        specs = {s.name: s for s in app.scale_specs}
         for name in names:
             before = dict(app.last.scales)[name]
             await press(pilot, keys[name][1])
-            want = step_scale(name, before, +1)
+            want = specs[name].stepped(before, +1)
             await until(pilot, lambda n=name, w=want: dict(app.last.scales)[n] == w, 1.0, name)
             await press(pilot, keys[name][0])
             await until(pilot, lambda n=name, b=before: dict(app.last.scales)[n] == b, 1.0, name)

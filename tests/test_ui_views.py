@@ -17,18 +17,26 @@ from console.types import (
 )
 
 
+def _specs(mapper: str) -> dict:
+    """The scale declarations of a first-party mapper, by scale name."""
+    from console.plugins import registry
+
+    return {s.name: s for s in registry().get_mapper(mapper).scale_specs}
+
+
 def test_scale_steps_follow_the_ladder_and_the_eps_rule():
+    s, eps = _specs("incremental")["s"], _specs("cwr")
     # s walks the 1-2-5 ladder, which holds the paper's coarse 1.0 and fine 0.05.
-    assert views.step_scale("s", 1.0, -1) == 0.5
-    assert views.step_scale("s", 0.1, -1) == 0.05
-    assert views.step_scale("s", 0.05, +1) == 0.1
-    assert views.step_scale("s", 0.07, +1) == 0.1  # off-ladder values snap to the next one
-    assert views.step_scale("s", 0.07, -1) == 0.05
-    assert views.step_scale("s", 5.0, +1) == 5.0 and views.step_scale("s", 0.01, -1) == 0.01
-    assert views.step_scale("eps_a", 5.0, +1) == 6.0
-    assert views.step_scale("eps_l", 1.0, -1) == 1.0 and views.step_scale("eps_l", 10.0, 1) == 10
+    assert s.stepped(1.0, -1) == 0.5
+    assert s.stepped(0.1, -1) == 0.05
+    assert s.stepped(0.05, +1) == 0.1
+    assert s.stepped(0.07, +1) == 0.1  # off-ladder values snap to the next one
+    assert s.stepped(0.07, -1) == 0.05
+    assert s.stepped(5.0, +1) == 5.0 and s.stepped(0.01, -1) == 0.01
+    assert eps["eps_a"].stepped(5.0, +1) == 6.0
+    assert eps["eps_l"].stepped(1.0, -1) == 1.0 and eps["eps_l"].stepped(10.0, 1) == 10
     with pytest.raises(ValueError):
-        views.step_scale("s", 1.0, 2)
+        s.stepped(1.0, 2)
 
 
 def _r(touch=0, out=False, t=60.0, success=True):
@@ -101,9 +109,15 @@ def test_gesture_text_rejected_and_debounce():
 
 
 def test_scales_write_the_order_out():
-    text = views.render_scales(views.ScalesView((("eps_a", 5.0), ("eps_l", 3.0)))).plain
+    cwr = tuple(_specs("cwr").values())
+    text = views.render_scales(views.ScalesView((("eps_a", 5.0), ("eps_l", 3.0)), cwr)).plain
     assert "eps_a : eps_l = 5 : 3" in text and "(angular : linear)" in text
-    assert "s = 0.05" in views.render_scales(views.ScalesView((("s", 0.05),))).plain
+    assert "[ ] eps_a" in text and "{ } eps_l" in text
+    s = (_specs("incremental")["s"],)
+    assert "s = 0.05" in views.render_scales(views.ScalesView((("s", 0.05),), s)).plain
+    assert "- = s" in views.render_scales(views.ScalesView((("s", 0.05),), s)).plain
+    # a scale without a declaration is shown, with no keys
+    assert views.render_scales(views.ScalesView((("gain", 2.0),))).plain == "gain = 2"
 
 
 def _find(lines, ch):

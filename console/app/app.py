@@ -25,15 +25,16 @@ from typing import Any
 
 from textual import work
 from textual.app import App
-from textual.binding import Binding
+from textual.binding import Binding, BindingsMap
 from textual.events import Key
 
 from console.app.screens import ConfirmScreen, Dashboard, ProfileErrorsScreen, ProfileListScreen
-from console.app.views import format_bytes, step_scale
+from console.app.views import format_bytes
 from console.engine.commands import CommandKind, OperatorCommand
 from console.engine.transport import EngineHandle
 from console.errors import ConsoleError, ProfileError
 from console.profiles import DEFAULT_KEYS, Profile, list_profiles, load_profile, recordings_dir
+from console.scales import ScaleSpec
 from console.types import LATCHING, Snapshot
 
 UI_NICENESS = 5
@@ -43,29 +44,39 @@ TERMINAL_CHECK_S = 0.25
 HANGUP_EXIT = 129
 """Exit code after the terminal hung up (128 + SIGHUP, as a shell reports it)."""
 
-_EPS_A = Binding.Group("eps_a", compact=True)
-_EPS_L = Binding.Group("eps_l", compact=True)
-_S = Binding.Group("s", compact=True)
-
-BINDING_SPECS: tuple[tuple[str, str, str, Binding.Group | None, bool], ...] = (
-    # id, action, footer text, group, priority
-    ("estop", "estop", "E-STOP", None, True),
-    ("recover", "recover", "recover", None, False),
-    ("trial", "trial", "trial", None, False),
-    ("switch_profile", "switch_profile", "profile", None, False),
-    ("eps_a_down", "scale('eps_a', -1)", "eps_a", _EPS_A, False),
-    ("eps_a_up", "scale('eps_a', 1)", "eps_a", _EPS_A, False),
-    ("eps_l_down", "scale('eps_l', -1)", "eps_l", _EPS_L, False),
-    ("eps_l_up", "scale('eps_l', 1)", "eps_l", _EPS_L, False),
-    ("s_down", "scale('s', -1)", "s", _S, False),
-    ("s_up", "scale('s', 1)", "s", _S, False),
-    ("clutch", "clutch", "clutch", None, False),
-    ("keyboard", "keyboard", "keys", None, False),
-    ("quit", "quit", "quit", None, False),
+BINDING_SPECS: tuple[tuple[str, str, str, bool], ...] = (
+    # id, action, footer text, priority
+    ("estop", "estop", "E-STOP", True),
+    ("recover", "recover", "recover", False),
+    ("trial", "trial", "trial", False),
+    ("switch_profile", "switch_profile", "profile", False),
+    ("clutch", "clutch", "clutch", False),
+    ("keyboard", "keyboard", "keys", False),
+    ("quit", "quit", "quit", False),
 )
-"""The dashboard's bindings; default keys come from ``console.profiles.DEFAULT_KEYS`` and a
-profile's ``[ui.keys]`` remaps them by id. E-stop is a priority binding: it acts on every
-screen, modals included."""
+"""The dashboard's own bindings; default keys come from ``console.profiles.DEFAULT_KEYS`` and
+a profile's ``[ui.keys]`` remaps them by id. E-stop is a priority binding: it acts on every
+screen, modals included. The mapper's scale keys (its ``scale_specs``) go in after
+``SCALE_KEYS_AFTER``, one group per scale."""
+SCALE_KEYS_AFTER = "switch_profile"
+
+
+def _core_bindings() -> list[Binding]:
+    return [Binding(DEFAULT_KEYS[bid], action, text, id=bid, priority=priority)
+            for bid, action, text, priority in BINDING_SPECS]
+
+
+def scale_bindings(specs: tuple[ScaleSpec, ...]) -> list[Binding]:
+    """The down / up bindings of every scale that declares keys, grouped per scale."""
+    out = []
+    for spec in specs:
+        group = Binding.Group(spec.label, compact=True)
+        for direction, key in ((-1, spec.key_down), (1, spec.key_up)):
+            if key:
+                out.append(Binding(key, f"scale({spec.name!r}, {direction})", spec.label,
+                                   id=f"{spec.name}_{'down' if direction < 0 else 'up'}",
+                                   group=group))
+    return out
 
 
 def default_recording_path(profile: Profile) -> Path:
@@ -92,10 +103,7 @@ class TeleopApp(App[int]):
     CSS_PATH = "console.tcss"
     TITLE = "teleop console"
     ENABLE_COMMAND_PALETTE = False
-    BINDINGS = [
-        Binding(DEFAULT_KEYS[bid], action, text, id=bid, priority=priority, group=group)
-        for bid, action, text, group, priority in BINDING_SPECS
-    ]
+    BINDINGS = _core_bindings()
 
     def __init__(self, profile: Profile | str | Path | None = None, *,
                  engine: str | EngineHandle = "process", seed: int | None = None,
@@ -111,6 +119,8 @@ class TeleopApp(App[int]):
         self.profile: Profile | None = None
         self.profile_source = str(profile) if profile is not None else "default profile"
         self.problems: list[str] = []
+        self.scale_specs: tuple[ScaleSpec, ...] = ()
+        """The profile's mapper's scale declarations (its keys are bound)."""
         self.last: Snapshot | None = None
         self.engine_state = "starting"
         self.started_at = time.monotonic()
@@ -143,8 +153,28 @@ class TeleopApp(App[int]):
                 self.problems = list(exc.problems)
                 return
         self.profile_source = str(self.profile.path or self.profile.name)
-        self.set_keymap(dict(self.profile.ui_keys))
+        self._bind_profile(self.profile)
         self.sub_title = self.profile.name
+
+    def _bind_profile(self, profile: Profile) -> None:
+        """The dashboard's bindings with ``profile``'s mapper's scale keys, then its keys."""
+        self.scale_specs = self._mapper_specs(profile)
+        core = _core_bindings()
+        at = [b.id for b in core].index(SCALE_KEYS_AFTER) + 1
+        self._bindings = BindingsMap([*core[:at], *scale_bindings(self.scale_specs),
+                                      *core[at:]])
+        self.set_keymap(dict(profile.ui_keys))
+
+    def _mapper_specs(self, profile: Profile) -> tuple[ScaleSpec, ...]:
+        """The profile's mapper's scale declarations (none when it is not registered)."""
+        from console.errors import PluginError
+        from console.plugins import registry
+
+        reg = self.registry or registry(profile.plugins_dir)
+        try:
+            return tuple(reg.get_mapper(profile.mapper.plugin).scale_specs)
+        except PluginError:
+            return ()
 
     def on_mount(self) -> None:
         """Show the dashboard (or the profile's problems) and start the engine."""
@@ -324,12 +354,13 @@ class TeleopApp(App[int]):
         self.send(CommandKind.KEYBOARD, on)
 
     def action_scale(self, name: str, direction: int) -> None:
-        """Step scale ``name`` one notch (``views.step_scale``) and send the new value."""
+        """Step scale ``name`` one notch (its ``ScaleSpec.stepped``) and send the new value."""
         scales = dict(self.last.scales) if self.last else {}
         if name not in scales:
             self.notify(f"this profile's mapper has no scale {name!r}", severity="warning")
             return
-        self.send(CommandKind.SET_SCALE, (name, step_scale(name, scales[name], int(direction))))
+        spec = next(s for s in self.scale_specs if s.name == name)
+        self.send(CommandKind.SET_SCALE, (name, spec.stepped(scales[name], int(direction))))
 
     def action_switch_profile(self) -> None:
         """List the profiles; switching is allowed only between trials (the robot idles).
@@ -371,7 +402,7 @@ class TeleopApp(App[int]):
         self.problems = []
         while isinstance(self.screen, ProfileErrorsScreen):
             self.pop_screen()
-        self.set_keymap(dict(profile.ui_keys))
+        self._bind_profile(profile)
         self.sub_title = profile.name
         self.last = None
         self.dashboard.set_banner("")

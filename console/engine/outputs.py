@@ -82,6 +82,7 @@ class Outputs:
         return Snapshot(
             t_ns=self.now_ns, mode=self.fsm.mode.value, safety=self.safety, gesture=gesture,
             scales=tuple(self.mapper.scales().items()),
+            scale_specs=tuple(type(self.mapper).scale_specs),
             force=tuple(float(x) for x in st.force), torque=tuple(float(x) for x in st.torque),
             vibration_hz=self.vibration, feedback=tuple(self.feedback.items()),
             eef=tuple(float(x) for x in st.position),

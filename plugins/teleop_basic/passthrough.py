@@ -7,7 +7,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from console import Command, Mapper, Mode, Option, RobotState, Sample
+from console import Command, Mapper, Mode, Option, RobotState, Sample, ScaleSpec
 
 MOVING = frozenset({Mode.COARSE, Mode.FINE, Mode.SINGLE_AXIS, Mode.ROTATION})
 _ZERO6 = np.zeros(6)
@@ -20,6 +20,8 @@ class PassthroughMapper(Mapper):
 
     name = "passthrough"
     description = "forward an EEF twist from an oracle, script or keyboard source unchanged"
+    scale_specs = (ScaleSpec("scale", "scale", "twist", step=0.5, min=0.0, max=10.0),)
+    """Shown on the dashboard; no keys (set it with ``--set mapper.scale=…``)."""
     options = (Option("scale", "float", 1.0, "gain on the incoming twist (1)", min=0.0, max=10.0),)
 
     _last: tuple[Sample, Mode, float, Command] | None = None

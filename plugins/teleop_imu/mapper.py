@@ -53,6 +53,7 @@ from console import (
     Option,
     RobotState,
     Sample,
+    ScaleSpec,
 )
 from teleop_imu import body, calibration, frames, skeleton
 
@@ -84,11 +85,21 @@ def check_imu_values(values: Mapping[str, np.ndarray]) -> str:
     return ""
 
 
+EPS_KEYS = dict(step=1.0, min=1.0, max=10.0)
+"""``eps_a`` / ``eps_l`` keys step by 1 within [1, 10] (the paper's ratios are integers)."""
+
+
 class CwrMapper(Mapper):
     """Component-wise rescaling of the hand's spatial twist (IMU-CWR)."""
 
     name = "cwr"
     description = "IMU-CWR: floating-frame spatial twist of a unit skeleton, rescaled eps_a:eps_l"
+    scale_specs = (
+        ScaleSpec("eps_a", "eps_a", "angular", key_down="left_square_bracket",
+                  key_up="right_square_bracket", ratio_with="eps_l", **EPS_KEYS),
+        ScaleSpec("eps_l", "eps_l", "linear", key_down="left_curly_bracket",
+                  key_up="right_curly_bracket", **EPS_KEYS),
+    )
     options = (
         Option("eps_a", "float", 5.0, "angular scale, COARSE preset (1)", min=0.0, max=20.0),
         Option("eps_l", "float", 4.0, "linear scale, COARSE preset (1)", min=0.0, max=20.0),

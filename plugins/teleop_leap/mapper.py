@@ -37,6 +37,7 @@ from console import (
     Option,
     RobotState,
     Sample,
+    ScaleSpec,
     exp_so3,
     log_so3,
     matrix_from_quat,
@@ -70,11 +71,19 @@ def dominant(d: np.ndarray) -> np.ndarray:
     return out
 
 
+S_LADDER = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0)
+"""Values the ``s`` keys step through (1-2-5; the paper's coarse 1.0 and fine 0.05 on it)."""
+
+
 class IncrementalMapper(Mapper):
     """Incremental position mapping of the right palm with clutch, single axis, rotation."""
 
     name = "incremental"
     description = "Leap right-hand incremental position mapping (r = r0 + s R_BL (P − P0))"
+    scale_specs = (
+        ScaleSpec("s", "s", "position", ladder=S_LADDER, min=S_LADDER[0], max=S_LADDER[-1],
+                  key_down="minus", key_up="equals_sign"),
+    )
     options = (
         Option("source", "str", "", "role of the hands source (empty = the first 'hands' "
                "sample)"),

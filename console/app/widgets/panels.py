@@ -98,6 +98,11 @@ class ForcesPanel(Panel):
     view: reactive[views.ForcesView] = reactive(views.ForcesView)
     """Force in B (N), thresholds (N), vibration frequency per axis (Hz)."""
 
+    def watch_view(self, old: views.ForcesView, new: views.ForcesView) -> None:
+        """One more line per feedback sink past the first (the stylesheet's 8 for one)."""
+        if len(new.feedback) != len(old.feedback):
+            self.styles.height = 8 + max(0, len(new.feedback) - 1)
+
     def render(self) -> RenderableType:
         """Four bars, the threshold legend and the vibration line."""
         return views.render_forces(self.view, self.content_size.width or 40)
