@@ -216,7 +216,28 @@ def _mmss(t: float | None) -> str:
     return f"{int(m):02d}:{s:04.1f}"
 
 
-def _text(files: list[dict], rows: list[dict]) -> str:
+def result_fields(rows: list[dict], registry: Any = None) -> dict[str, tuple]:
+    """task -> its ``Task.result_fields`` (metric key, heading), for the tasks in ``rows``
+    that are installed here (others: their metrics under their own keys)."""
+    from console.errors import PluginError
+    from console.plugins import registry as load
+
+    reg = registry or load()
+    out: dict[str, tuple] = {}
+    for task in {r["task"] for r in rows if r["task"]}:
+        with contextlib.suppress(PluginError):
+            out[task] = tuple(reg.get_task(task).result_fields)
+    return out
+
+
+def _metrics_text(metrics: dict, fields: tuple) -> str:
+    """``heading value`` of each declared field, then the undeclared metrics by key."""
+    named = [(h, metrics[k]) for k, h in fields if k in metrics]
+    named += [(k, v) for k, v in metrics.items() if k not in {k for k, _ in fields}]
+    return ", ".join(f"{h} {v:.4g}" if isinstance(v, float) else f"{h} {v}" for h, v in named)
+
+
+def _text(files: list[dict], rows: list[dict], fields: dict[str, tuple] | None = None) -> str:
     out = []
     for f in files:
         s = f["session"]
@@ -256,7 +277,9 @@ def _text(files: list[dict], rows: list[dict]) -> str:
             out.append(f"trial {r['trial']} ({Path(r['file']).name}): phases {phases}; "
                        f"max force {'-' if mf is None else f'{mf:.1f} N'}; over threshold "
                        f"{r['time_over_threshold_s'] or 0:.3f} s; FORCE_STOPs "
-                       f"{r['force_stops'] if r['force_stops'] is not None else '-'}")
+                       f"{r['force_stops'] if r['force_stops'] is not None else '-'}"
+                       + (f"; {m}" if (m := _metrics_text(r["metrics"], (fields or {}).get(
+                           r["task"], ()))) else ""))
     return "\n".join(out)
 
 
@@ -352,7 +375,7 @@ def run(args: argparse.Namespace) -> int:
         public = [{k: v for k, v in f.items() if k != "series"} for f in files]
         print(json.dumps({"files": public, "scoreboard": rows, "figures": figures}))
     else:
-        print(_text(files, rows))
+        print(_text(files, rows, result_fields(rows, getattr(args, "registry", None))))
         for p in figures:
             print(f"wrote {p}")
     return 1 if any(f["status"] == "unreadable" for f in files) else 0

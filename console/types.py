@@ -418,7 +418,8 @@ class Snapshot:
         output per axis (Hz). feedback: every sink's output by role, in profile order.
         eef: TCP position (m). target: the operator's commanded target position, if any.
         objects: object positions (m). goals: goal areas ``[x, y, z, r]``.
-        sources: per-source health. tick_p99_us: recent tick p99 (µs).
+        sources: per-source health. source_names: role -> the source's declared
+        ``display_name`` (only sources that declare one). tick_p99_us: recent tick p99 (µs).
         deadline_misses: missed deadlines so far. ticks: ticks so far.
         recent_misses: the newest missed deadlines, oldest first (``DeadlineMiss``).
         trial: trial number (0 before the first). trial_running: a trial is in progress.
@@ -444,6 +445,7 @@ class Snapshot:
     objects: tuple[tuple[str, tuple[float, float, float]], ...] = ()
     goals: tuple[tuple[str, tuple[float, float, float, float]], ...] = ()
     sources: tuple[SourceHealth, ...] = ()
+    source_names: tuple[tuple[str, str], ...] = ()
     tick_p99_us: float = 0.0
     deadline_misses: int = 0
     recent_misses: tuple[DeadlineMiss, ...] = ()

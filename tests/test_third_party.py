@@ -26,6 +26,7 @@ class Beacon(Task):
 
     name = "beacon"
     description = "a one-off task with a beacon at (0.1, 0.2, 0.3)"
+    result_fields = (("beacon_m", "beacon distance (m)"),)
 
     def reset(self, rng):
         return TaskSetup()
@@ -34,7 +35,7 @@ class Beacon(Task):
         return TaskStatus(phase="look")
 
     def result(self):
-        return TrialResult(task=self.name)
+        return TrialResult(task=self.name, metrics={"beacon_m": 0.25})
 
     def view(self, state):
         return TaskView(t_ns=state.t_ns, eef=state.position, gripper=state.gripper,
@@ -163,7 +164,8 @@ def test_two_sinks_both_recorded_at_the_tick_rate(third_party, tmp_path: Path):
                        '\n[feedback.chest]\nplugin = "bell"\n')
     out = tmp_path / "two.mcap"
     run = _teleop("run", "--plugins-dir", str(plugins), "--profile", str(profile),
-                  "--duration", "0.5", "--record", str(out), "--json", env=env)
+                  "--task", "beacon", "--duration", "0.5", "--record", str(out), "--json",
+                  env=env)
     assert run.returncode == 0, run.stderr
     ticks = json.loads(run.stdout)["ticks"]
     assert ticks == 250
@@ -177,8 +179,10 @@ def test_two_sinks_both_recorded_at_the_tick_rate(third_party, tmp_path: Path):
     # each sink's message at every engine tick
     assert [t for t, _ in by_sink["chest"]] == rec.log_times("/command/raw")
     assert [t for t, _ in by_sink["wrist"]] == rec.log_times("/command/raw")
-    report = _teleop("report", str(out), "--json", env=env)
+    # the report names the task's own figures as the task declares them
+    report = _teleop("--plugins-dir", str(plugins), "report", str(out), env=env)
     assert report.returncode == 0, report.stderr
+    assert "beacon distance (m) 0.25" in report.stdout, report.stdout
 
 
 def test_one_sink_recordings_read_as_before(tmp_path: Path):

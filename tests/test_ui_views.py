@@ -173,3 +173,16 @@ def test_scoreboard_keeps_the_best_when_trimming():
     console.print(views.render_scoreboard(view, lines=5))
     out = console.export_text()
     assert out.count("\n") == 5 and "00:40" in out and "*" in out
+
+
+def test_status_rows_name_a_source_by_its_declared_display_name():
+    from console.plugins import registry
+
+    leap = registry().get_input_source("leap-ws")
+    assert leap.display_name  # the live device says what it is
+    snap = Snapshot(sources=(SourceHealth("hands", 100.0, 0.01), SourceHealth("imu", 60, 0.01)),
+                    source_names=(("hands", leap.display_name),))
+    rows = views.render_status(views.StatusView.from_snapshot(snap), width=80).plain.splitlines()
+    hands = next(r for r in rows if r.startswith("hands"))
+    imu = next(r for r in rows if r.startswith("imu"))
+    assert hands.endswith(f"ok · {leap.display_name}") and imu.endswith("ok")

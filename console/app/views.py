@@ -397,6 +397,8 @@ class StatusView:
     ticks: int = 0
     recording: str = ""
     recording_bytes: int = 0
+    names: tuple[tuple[str, str], ...] = ()
+    """Role -> the source's declared display name."""
 
     @classmethod
     def from_snapshot(cls, snap: Snapshot) -> StatusView:
@@ -405,7 +407,7 @@ class StatusView:
             SourceHealth(s.name, round(s.rate_hz), round(s.age_s, 3) if math.isfinite(s.age_s)
                          else s.age_s, s.drops, s.connected, s.error) for s in snap.sources)
         return cls(sources, round(snap.tick_p99_us), snap.deadline_misses, snap.ticks,
-                   snap.recording, snap.recording_bytes // 1024 * 1024)
+                   snap.recording, snap.recording_bytes // 1024 * 1024, snap.source_names)
 
 
 def source_is_bad(s: SourceHealth) -> bool:
@@ -429,12 +431,15 @@ def render_status(view: StatusView, width: int = 50) -> Text:
     text.append(f"{'source':<10}{'rate':>7}{'age':>9}{'drops':>7}  link\n", style="bold dim")
     if not view.sources:
         text.append("no sources yet\n", style="dim")
+    names = dict(view.names)
     for s in view.sources:
         bad = source_is_bad(s)
         age = f"{s.age_s * 1000:.0f} ms" if math.isfinite(s.age_s) else "never"
         link = "ok" if s.connected else "DISCONNECTED"
         if s.connected and not (s.age_s <= STALE_AGE_S):
             link = "STALE"
+        if s.name in names:
+            link = f"{link} · {names[s.name]}"
         if s.error:
             link = f"{link}: {s.error}"
         row = Text(f"{s.name[:9]:<10}{s.rate_hz:>4.0f} Hz{age:>9}{s.drops:>7}  {link}",

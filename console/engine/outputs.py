@@ -92,6 +92,8 @@ class Outputs:
             goals=tuple((k, tuple(float(x) for x in v[:4])) for k, v in
                         (view.goals.items() if view else ())),
             sources=tuple(h for h in health if h is not None),
+            source_names=tuple((r, s.display_name) for r, s in self.sources.items()
+                               if s.display_name),
             tick_p99_us=self._recent_p99(), deadline_misses=self.deadline_misses,
             recent_misses=tuple(self.misses),
             ticks=self.ticks, trial=self.trial, trial_running=self.trial_running,

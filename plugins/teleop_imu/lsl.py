@@ -128,6 +128,7 @@ class ImuLslSource(InputSource):
     """Live IMUs (and a hand-held button) over LSL."""
 
     name = "imu-lsl"
+    display_name = "IMU suit (LSL)"
     description = "live IMUs over LSL: 3 x (quat wxyz + gyro xyz) = 21 channels, button markers"
     kind = "imu"
     bounds = IMU_BOUNDS

@@ -236,6 +236,7 @@ class LeapWsSource(_HandsSource):
     """
 
     name = "leap-ws"
+    display_name = "Leap Motion (WebSocket)"
     description = "Leap / Ultraleap tracking service WebSocket, JSON protocol v6"
     options = (
         *_COMMON,

@@ -163,6 +163,7 @@ class PickPlaceTask(Grasping):
 
     name = "pick-place"
     description = "pick a Ø40 mm cylinder, place it fully inside a Ø60 mm goal circle"
+    result_fields = (("goal_error_m", "goal error (m)"),)
     options = (
         Option("start", "floats", [0.45, 0.15], "start circle centre in B (x, y; m)", length=2,
                min=-1.0, max=1.0),

@@ -96,6 +96,8 @@ class CircleTask(PathTask):
 
     name = "circle"
     description = "draw a circle; EEF path size and shape ratios (principal extents)"
+    result_fields = (("size_ratio", "size ratio"), ("shape", "shape"), ("size_m", "size (m)"),
+                     ("turns", "turns"))
     options = (*PATH_OPTIONS,
                Option("radius", "float", 0.06, "displayed circle radius (m)", min=0.005,
                       max=0.5),
@@ -178,6 +180,10 @@ class HeadingTask(PathTask):
 
     name = "heading"
     description = "cross-shaped motion; EEF stroke directions (compare across body headings)"
+    result_fields = (("orthogonality_deg", "orthogonality (deg)"),
+                     ("direction_u_deg", "u direction (deg)"), ("length_u_m", "u length (m)"),
+                     ("direction_v_deg", "v direction (deg)"), ("length_v_m", "v length (m)"),
+                     ("waypoints", "waypoints"))
     options = (*PATH_OPTIONS,
                Option("arm", "float", 0.08, "cross arm length (m)", min=0.01, max=0.4),
                Option("tolerance", "float", 0.01, "a waypoint counts as reached within this (m)",
