@@ -9,6 +9,12 @@ matching ``check_*`` function on it::
         check_input_source(input_plugin)
 
 Fixture ``teleop_user_dir`` points ``TELEOP_USER_DIR`` at a temporary folder.
+
+A plugin author's CI checks only their own plugins with ``pytest --teleop-plugins
+NAME,...`` (plugin names or entry-point names, e.g. their package's) or by marking a test
+``@pytest.mark.teleop_plugins("NAME", ...)``; ``--teleop-plugins-dir DIR`` adds one-off
+plugin files as ``teleop --plugins-dir`` does. The mapper suite then feeds samples of the
+selected sources only, so no other installed device is opened.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -56,15 +63,55 @@ NON_BLOCKING_S = 0.02
 """A ``read`` / ``map`` / ``feed`` call must return within this (s)."""
 
 
-def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
-    """Parametrise the ``*_plugin`` fixtures over the registry."""
+_options: dict[str, Any] = {"plugins": None, "plugins_dir": None}
+"""The session's ``--teleop-plugins`` selection (a set, or None for all) and
+``--teleop-plugins-dir``."""
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    """``--teleop-plugins NAME,...`` and ``--teleop-plugins-dir DIR``."""
+    group = parser.getgroup("teleop", "teleop-console plugin contracts")
+    group.addoption("--teleop-plugins", metavar="NAME,...", default=None,
+                    help="run the *_plugin contract fixtures over these plugins only "
+                         "(plugin names or entry-point names)")
+    group.addoption("--teleop-plugins-dir", metavar="DIR", default=None,
+                    help="also load one-off plugin .py files from DIR")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Register the marker; remember the selection."""
+    config.addinivalue_line("markers", "teleop_plugins(*names): run this test's *_plugin "
+                            "fixtures over these plugins only (names or entry-point names)")
+    raw = config.getoption("teleop_plugins", None)
+    _options["plugins"] = None if raw is None else {n.strip() for n in raw.split(",")
+                                                    if n.strip()}
+    _options["plugins_dir"] = config.getoption("teleop_plugins_dir", None)
+
+
+def selected(kind: str, only: set[str] | None = None) -> list[type[Plugin]]:
+    """The registered classes of ``kind`` the session (and ``only``) selects, by name."""
     from console.plugins import registry
 
+    reg = registry(_options["plugins_dir"])
+    out = []
+    for name in reg.names(kind):
+        info = reg.plugins[kind][name]
+        for wanted in (_options["plugins"], only):
+            if wanted is not None and not {info.name, info.package} & wanted:
+                break
+        else:
+            out.append(info.cls)
+    return out
+
+
+def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
+    """Parametrise the ``*_plugin`` fixtures over the registry (or the selection)."""
+    marker = metafunc.definition.get_closest_marker("teleop_plugins")
+    only = set(marker.args) if marker is not None else None
     for fixture, kind in FIXTURE_KINDS.items():
         if fixture in metafunc.fixturenames:
-            reg = registry()
-            names = reg.names(kind)
-            metafunc.parametrize(fixture, [reg.get(kind, n) for n in names], ids=names)
+            classes = selected(kind, only)
+            metafunc.parametrize(fixture, classes, ids=[c.name for c in classes])
 
 
 @pytest.fixture
@@ -129,13 +176,10 @@ def _timed(fn, *args):
 
 @functools.cache
 def samples_from_sources(n_reads: int = 200) -> tuple[Sample, ...]:
-    """One valid sample from every registered source that produces one without hardware."""
-    from console.plugins import registry
-
-    reg = registry()
+    """One valid sample from every selected source that produces one without hardware."""
     out = []
-    for name in reg.names("input"):
-        src = reg.get("input", name)(None, context(name))
+    for cls in selected("input"):
+        src = cls(None, context(cls.name))
         try:
             src.open()
             state = dummy_state()
