@@ -63,14 +63,71 @@ def _teleop(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
 def test_every_hookspec_has_a_docstring_and_a_test():
     assert set(HOOK_NAMES) >= set(HOOKS.values()) | {"register_cli_commands",
                                                      "session_started", "session_finished"}
-    tested = Path(__file__).read_text() + Path(__file__).with_name("test_engine.py").read_text()
-    registered = {hook for kind, hook in HOOKS.items() if load().names(kind)}
     for name in HOOK_NAMES:
         doc = getattr(hookspecs, name).__doc__
         assert doc and doc.strip(), f"hookspec {name} has no docstring"
-        # a register hook is tested by the plugins it registers (contract suites); the others
-        # by a one-off plugin in these tests
-        assert name in registered or f"def {name}(" in tested, f"hookspec {name} is untested"
+        # each hook by name: a one-off plugin implementing only it (test_each_hook_is_called_
+        # by_name), not "some plugin of that kind exists"
+        assert name in HOOK_PLUGINS, f"hookspec {name} is untested"
+
+
+def test_plugin_hooks_are_documented():
+    """Every hookspec is named, with its arguments, in the README's hook list."""
+    readme = (Path(__file__).parent.parent / "README.md").read_text()
+    section = readme[readme.index("Hooks (`console.hookspecs`"):]
+    for name in HOOK_NAMES:
+        args = ", ".join(inspect.signature(getattr(hookspecs, name)).parameters)
+        assert f"`{name}({args})`" in section, f"hook {name} is not documented in README.md"
+
+
+HOOK_PLUGINS = {  # hook -> (a one-off implementation, what a registry or a session shows)
+    "register_input_sources": "register(type('Src', (InputSource,), dict(name='hk-src', "
+                              "description='d', read=lambda s, t: None, "
+                              "health=lambda s, t: SourceHealth('x'))))",
+    "register_mappers": "register(type('Map', (Mapper,), dict(name='hk-map', description='d', "
+                        "reset=lambda s, st: None, map=lambda s, *a: Command.hold())))",
+    "register_robot_backends": "register(type('Bk', (RobotBackend,), dict(name='hk-bk', "
+                               "description='d', home=None, send=None, step=None, state=None, "
+                               "limits=None)))",
+    "register_tasks": "register(type('Tk', (Task,), dict(name='hk-task', description='d', "
+                      "reset=None, update=None, result=None, view=None)))",
+    "register_feedback_sinks": "register(type('Fb', (FeedbackSink,), dict(name='hk-fb', "
+                               "description='d', feed=lambda s, *a: Feedback())))",
+    "register_cli_commands": "register('hk-cmd', 'h', lambda p: None, lambda a: 0)",
+    "session_started": "CALLS.append(('session_started', session.profile.name))",
+    "session_finished": "CALLS.append(('session_finished', len(results)))",
+}
+
+
+@pytest.mark.parametrize("hook", HOOK_NAMES)
+def test_each_hook_is_called_by_name(hook: str, tmp_path: Path):
+    """A one-off plugin implementing only ``hook`` sees it called (not "some plugin of
+    that kind exists"): its class, its command, or its session call shows up."""
+    assert hook in HOOK_PLUGINS, f"hookspec {hook} has no test here"
+    params = ", ".join(inspect.signature(getattr(hookspecs, hook)).parameters)
+    (tmp_path / f"only_{hook}.py").write_text(
+        "from console import *\nCALLS = []\n\n@hookimpl\n"
+        f"def {hook}({params}):\n    {HOOK_PLUGINS[hook]}\n")
+    reg = load(tmp_path)
+    assert not reg.failures, reg.failures
+    kind = {v: k for k, v in HOOKS.items()}.get(hook)
+    if kind is not None:
+        short = {"input": "src", "mapper": "map", "backend": "bk", "task": "task",
+                 "feedback": "fb"}[kind]
+        assert reg.names(kind) == sorted({*load().names(kind), f"hk-{short}"})
+    elif hook == "register_cli_commands":
+        assert "hk-cmd" in reg.commands
+    else:
+        from console.engine import Session
+        from console.profiles import load_profile
+
+        module = sys.modules[f"teleop_local_only_{hook}"]
+        session = Session(load_profile("demo-point", registry=reg), registry=reg)
+        session.open()
+        session.close()
+        want = ("session_started", "demo-point") if hook == "session_started" else (
+            "session_finished", 0)
+        assert module.CALLS == [want]
 
 
 def test_plugins_json_lists_every_kind_with_the_documented_keys():
