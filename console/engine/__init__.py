@@ -1,6 +1,7 @@
 """The engine (DESIGN.md §3): the fixed-rate loop and the transports that run it.
 
-- ``session``: ``Session`` (the loop and its stages), ``run_headless``;
+- ``session``: ``Session`` (the loop and its stages); ``headless``: ``run_headless``;
+- ``sinks``: several feedback sinks' outputs in the recording;
 - ``commands``: ``OperatorCommand`` and its ``CommandKind``;
 - ``outputs``: the session's snapshot, report and recording set-up;
 - ``realtime``: the loop's core (``loop_core``), ``SCHED_FIFO``, PM QoS;
@@ -9,6 +10,7 @@
 """
 
 from console.engine.commands import CommandKind, OperatorCommand
+from console.engine.headless import run_headless
 from console.engine.outputs import RING
 from console.engine.realtime import (
     RT_CORE_ENV,
@@ -18,7 +20,7 @@ from console.engine.realtime import (
     move_tasks,
     quietest_core,
 )
-from console.engine.session import MISS_RING, SHARED_HANG_FLOOR_S, STAGES, Session, run_headless
+from console.engine.session import MISS_RING, SHARED_HANG_FLOOR_S, STAGES, Session
 from console.engine.transport import EngineHandle, InlineEngine, ProcessEngine, start_engine
 
 __all__ = [
