@@ -9,6 +9,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -215,14 +216,15 @@ async def test_console_process_engine_runs_a_plugins_dir_task(third_party, tmp_p
                        + '\n[feedback.chest]\nplugin = "buzz"\n')
     app = create_app(str(profile), engine="process", registry=registry(plugins))
     async with app.run_test(size=(100, 30)) as pilot:
-        for _ in range(1500):
-            if app.last is not None and app.last.ticks > 10:
-                break
-            await pilot.pause(0.01)
+        t0 = time.monotonic()  # a spawn and a scene load: no latency is judged here
+        while time.monotonic() - t0 < 120 and not (
+                app.last is not None and all(any(hz) for _, hz in app.last.feedback)
+                and len(app.last.feedback) == 2):
+            await pilot.pause(0.05)
         assert app.problems == [] and app.last is not None, app.problems
         assert dict(app.last.objects)["beacon"] == (0.1, 0.2, 0.3)
         assert dict(app.last.feedback) == {"wrist": (100.0, 110.0, 120.0),
-                                           "chest": (200.0, 200.0, 200.0)}
+                                           "chest": (200.0, 200.0, 200.0)}, app.last.events
         await pilot.pause(0.2)
         text = "\n".join("".join(s.text for s in strip)
                          for strip in app.screen._compositor.render_strips())
