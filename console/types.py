@@ -416,10 +416,13 @@ class Snapshot:
         t_ns: engine time. mode: FSM state name. safety: governor status.
         gesture: latest gesture reading (None for schemes without gestures).
         scales: active scale factors by name, in display order (e.g. eps_a, eps_l or s).
-        force, torque: wrench in ``B`` (N, N·m). vibration_hz: feedback per axis.
+        scale_specs: the mapper's ``console.ScaleSpec`` declarations of them.
+        force, torque: wrench in ``B`` (N, N·m). vibration_hz: the first feedback sink's
+        output per axis (Hz). feedback: every sink's output by role, in profile order.
         eef: TCP position (m). target: the operator's commanded target position, if any.
         objects: object positions (m). goals: goal areas ``[x, y, z, r]``.
-        sources: per-source health. tick_p99_us: recent tick p99 (µs).
+        sources: per-source health. source_names: role -> the source's declared
+        ``display_name`` (only sources that declare one). tick_p99_us: recent tick p99 (µs).
         deadline_misses: missed deadlines so far. ticks: ticks so far.
         recent_misses: the newest missed deadlines, oldest first (``DeadlineMiss``).
         trial: trial number (0 before the first). trial_running: a trial is in progress.
@@ -435,14 +438,17 @@ class Snapshot:
     safety: SafetyStatus = field(default_factory=SafetyStatus)
     gesture: GestureReading | None = None
     scales: tuple[tuple[str, float], ...] = ()
+    scale_specs: tuple[Any, ...] = ()
     force: tuple[float, float, float] = (0.0, 0.0, 0.0)
     torque: tuple[float, float, float] = (0.0, 0.0, 0.0)
     vibration_hz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    feedback: tuple[tuple[str, tuple[float, float, float]], ...] = ()
     eef: tuple[float, float, float] = (0.0, 0.0, 0.0)
     target: tuple[float, float, float] | None = None
     objects: tuple[tuple[str, tuple[float, float, float]], ...] = ()
     goals: tuple[tuple[str, tuple[float, float, float, float]], ...] = ()
     sources: tuple[SourceHealth, ...] = ()
+    source_names: tuple[tuple[str, str], ...] = ()
     tick_p99_us: float = 0.0
     deadline_misses: int = 0
     recent_misses: tuple[DeadlineMiss, ...] = ()

@@ -143,84 +143,7 @@ def render_gesture(view: GestureView, width: int = 40) -> Text:
 # --------------------------------------------------------------------------- scales
 
 
-@dataclass(frozen=True, slots=True)
-class ScalesView:
-    """The active scale factors in display order."""
-
-    scales: tuple[tuple[str, float], ...] = ()
-
-    @classmethod
-    def from_snapshot(cls, snap: Snapshot) -> ScalesView:
-        """The scales panel's view of ``snap``."""
-        return cls(tuple(snap.scales))
-
-
-def _fmt_scale(value: float) -> str:
-    return f"{value:g}" if abs(value) >= 0.01 else f"{value:.3g}"
-
-
-def render_scales(view: ScalesView) -> Text:
-    """``eps_a : eps_l`` with the order written out, ``s``, and the keys that edit them."""
-    text = Text()
-    scales = dict(view.scales)
-    if not scales:
-        text.append("no scale factors", style="dim")
-        return text
-    lines: list[Text] = []
-    if "eps_a" in scales and "eps_l" in scales:
-        line = Text()
-        line.append("eps_a : eps_l = ", style="dim")
-        line.append(f"{_fmt_scale(scales['eps_a'])} : {_fmt_scale(scales['eps_l'])}",
-                    style="bold")
-        line.append("  (angular : linear)", style="dim")
-        lines.append(line)
-    for name, value in view.scales:
-        if name in ("eps_a", "eps_l") and "eps_a" in scales and "eps_l" in scales:
-            continue
-        line = Text()
-        line.append(f"{name} = ", style="dim")
-        line.append(_fmt_scale(value), style="bold")
-        lines.append(line)
-    keys = []
-    if "eps_a" in scales:
-        keys.append("[ ] eps_a")
-    if "eps_l" in scales:
-        keys.append("{ } eps_l")
-    if "s" in scales:
-        keys.append("- = s")
-    text.append(Text("   ").join(lines))
-    if keys:
-        text.append("\n")
-        text.append("   ".join(keys), style="dim")
-    return text
-
-
-S_LADDER = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0)
-"""Values the ``s`` keys step through (1-2-5; the paper's coarse 1.0 and fine 0.05 on it)."""
-
-EPS_STEP = 1.0
-EPS_MIN = 1.0
-EPS_MAX = 10.0
-"""``eps_a`` / ``eps_l`` keys step by 1 within [1, 10] (the paper's ratios are integers)."""
-
-
-def step_scale(name: str, value: float, direction: int) -> float:
-    """The next value of scale ``name`` one key press up (+1) or down (−1) from ``value``.
-
-    ``s`` moves to the next value of :data:`S_LADDER` strictly above / below ``value``
-    (staying at the ends); ``eps_*`` and any other scale move by :data:`EPS_STEP`, clamped
-    to ``[EPS_MIN, EPS_MAX]``.
-    """
-    if direction not in (-1, 1):
-        raise ValueError(f"direction must be -1 or +1, got {direction!r}")
-    if name == "s":
-        if direction > 0:
-            above = [v for v in S_LADDER if v > value * (1 + 1e-9)]
-            return above[0] if above else S_LADDER[-1]
-        below = [v for v in S_LADDER if v < value * (1 - 1e-9)]
-        return below[-1] if below else S_LADDER[0]
-    return min(EPS_MAX, max(EPS_MIN, round(value) + direction * EPS_STEP))
-
+from console.app.scaleview import ScalesView, render_scales  # noqa: E402,F401 - the panels'
 
 # --------------------------------------------------------------------------- forces
 
@@ -233,13 +156,16 @@ class ForcesView:
     vibration_hz: tuple[float, float, float] = (0.0, 0.0, 0.0)
     f_threshold_n: float = 40.0
     f_max_n: float = 70.0
+    feedback: tuple[tuple[str, tuple[int, ...]], ...] = ()
+    """With two sinks or more: each sink's output by role (Hz, rounded)."""
 
     @classmethod
     def from_snapshot(cls, snap: Snapshot) -> ForcesView:
         """The forces panel's view of ``snap`` (values rounded to 0.1 N / 1 Hz for display)."""
+        sinks = tuple((r, tuple(round(v) for v in hz)) for r, hz in snap.feedback)
         return cls(tuple(round(f, 1) for f in snap.force),
                    tuple(round(v) for v in snap.vibration_hz),
-                   snap.f_threshold_n, snap.f_max_n)
+                   snap.f_threshold_n, snap.f_max_n, sinks if len(sinks) > 1 else ())
 
 
 def force_bar(value: float, f_threshold: float, f_max: float, cells: int) -> Text:
@@ -287,9 +213,9 @@ def render_forces(view: ForcesView, width: int = 40) -> Text:
     text.append(f"╎ gate {view.f_threshold_n:g} N  ", style="yellow")
     text.append(f"┃ stop {view.f_max_n:g} N", style="red")
     text.append("\n")
-    vx, vy, vz = view.vibration_hz
-    text.append("vibration ", style="dim")
-    text.append(f"x {vx:g} Hz  y {vy:g} Hz  z {vz:g} Hz")
+    for i, (role, (vx, vy, vz)) in enumerate(view.feedback or (("", view.vibration_hz),)):
+        text.append(("\n" if i else "") + (f"{role} " if role else "vibration "), style="dim")
+        text.append(f"x {vx:g} Hz  y {vy:g} Hz  z {vz:g} Hz")
     return text
 
 
@@ -471,6 +397,8 @@ class StatusView:
     ticks: int = 0
     recording: str = ""
     recording_bytes: int = 0
+    names: tuple[tuple[str, str], ...] = ()
+    """Role -> the source's declared display name."""
 
     @classmethod
     def from_snapshot(cls, snap: Snapshot) -> StatusView:
@@ -480,7 +408,7 @@ class StatusView:
                          else s.age_s, s.drops, s.connected, s.error, s.note)
             for s in snap.sources)
         return cls(sources, round(snap.tick_p99_us), snap.deadline_misses, snap.ticks,
-                   snap.recording, snap.recording_bytes // 1024 * 1024)
+                   snap.recording, snap.recording_bytes // 1024 * 1024, snap.source_names)
 
 
 def source_is_bad(s: SourceHealth) -> bool:
@@ -504,12 +432,15 @@ def render_status(view: StatusView, width: int = 50) -> Text:
     text.append(f"{'source':<10}{'rate':>7}{'age':>9}{'drops':>7}  link\n", style="bold dim")
     if not view.sources:
         text.append("no sources yet\n", style="dim")
+    names = dict(view.names)
     for s in view.sources:
         bad = source_is_bad(s)
         age = f"{s.age_s * 1000:.0f} ms" if math.isfinite(s.age_s) else "never"
         link = "ok" if s.connected else "DISCONNECTED"
         if s.connected and not (s.age_s <= STALE_AGE_S):
             link = "STALE"
+        if s.name in names:
+            link = f"{link} · {names[s.name]}"
         if s.error:
             link = f"{link}: {s.error}"
         elif s.note:

@@ -82,14 +82,18 @@ class Outputs:
         return Snapshot(
             t_ns=self.now_ns, mode=self.fsm.mode.value, safety=self.safety, gesture=gesture,
             scales=tuple(self.mapper.scales().items()),
+            scale_specs=tuple(type(self.mapper).scale_specs),
             force=tuple(float(x) for x in st.force), torque=tuple(float(x) for x in st.torque),
-            vibration_hz=self.vibration, eef=tuple(float(x) for x in st.position),
+            vibration_hz=self.vibration, feedback=tuple(self.feedback.items()),
+            eef=tuple(float(x) for x in st.position),
             target=cmd_target,
             objects=tuple((k, tuple(float(x) for x in v[:3])) for k, v in
                           (view.objects.items() if view else ())),
             goals=tuple((k, tuple(float(x) for x in v[:4])) for k, v in
                         (view.goals.items() if view else ())),
             sources=tuple(h for h in health if h is not None),
+            source_names=tuple((r, s.display_name) for r, s in self.sources.items()
+                               if s.display_name),
             tick_p99_us=self._recent_p99(), deadline_misses=self.deadline_misses,
             recent_misses=tuple(self.misses),
             ticks=self.ticks, trial=self.trial, trial_running=self.trial_running,
@@ -135,6 +139,8 @@ class Outputs:
                 "task": self.profile.task.plugin, "mapper": self.profile.mapper.plugin,
                 "operator": str(self.profile.operator.get("name", "")),
                 "inputs": ",".join(f"{r}={s.plugin}" for r, s in self.profile.inputs.items()),
+                "feedback": ",".join(f"{r}={s.plugin}"
+                                     for r, s in self.profile.feedback.items()),
                 "profile_sha256": self.profile.sha256, "seed": str(self.seed),
                 "versions": versions, "period_s": str(self.period_s),
                 "effective_profile": self.profile.effective()}  # replays --set/--task runs

@@ -199,6 +199,7 @@ class ImuLslSource(InputSource):
     """Live IMUs (and a hand-held button) over LSL."""
 
     name = "imu-lsl"
+    display_name = "IMU suit (LSL)"
     description = ("live IMUs over LSL (layout from the stream's XDF metadata or declared), "
                    "button markers")
     kind = "imu"
