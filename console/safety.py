@@ -59,6 +59,11 @@ SAFETY_OPTIONS = (
            "headless and in-process engines allow at least 0.25 s; in a real-time loop, "
            "time the machine kept the call from its CPU is a stall, not a hang",
            min=0.0005, max=10.0),
+    Option("implausible_factor", "float", 10.0, "a mapper command faster than this many "
+           "times max_linear_speed or max_angular_speed is garbage: PLUGIN_FAULT (1)",
+           min=1.0, max=1000.0),
+    Option("valid_resume_s", "float", 0.2, "after INVALID_INPUT a source must send valid "
+           "samples this long before it drives again, re-anchored (s)", min=0.0, max=5.0),
 )
 """What the ``[safety]`` profile section accepts."""
 
@@ -80,6 +85,8 @@ class SafetyConfig:
     cond_halt: float = 30.0
     joint_margin_rad: float = 0.1
     plugin_timeout_s: float = 0.02
+    implausible_factor: float = 10.0
+    valid_resume_s: float = 0.2
 
     @classmethod
     def from_options(cls, opts: dict) -> SafetyConfig:

@@ -417,6 +417,8 @@ class Snapshot:
         eef: TCP position (m). target: the operator's commanded target position, if any.
         objects: object positions (m). goals: goal areas ``[x, y, z, r]``.
         sources: per-source health. tick_p99_us: recent tick p99 (µs).
+        rejected: samples the engine rejected (INVALID_INPUT) per source role, for the
+            roles that had any.
         deadline_misses: missed deadlines so far. ticks: ticks so far.
         recent_misses: the newest missed deadlines, oldest first (``DeadlineMiss``).
         trial: trial number (0 before the first). trial_running: a trial is in progress.
@@ -440,6 +442,7 @@ class Snapshot:
     objects: tuple[tuple[str, tuple[float, float, float]], ...] = ()
     goals: tuple[tuple[str, tuple[float, float, float, float]], ...] = ()
     sources: tuple[SourceHealth, ...] = ()
+    rejected: tuple[tuple[str, int], ...] = ()
     tick_p99_us: float = 0.0
     deadline_misses: int = 0
     recent_misses: tuple[DeadlineMiss, ...] = ()

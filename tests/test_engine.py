@@ -438,7 +438,7 @@ def test_a_call_that_sleeps_or_computes_past_the_timeout_is_a_hang_in_real_time(
     session = _realtime_session(how, faulty_dir)
     session.run_realtime(until=lambda: session.ticks >= 40)
     assert Status.PLUGIN_FAULT in session.safety.latched
-    assert "mapper hung" in session.safety.message
+    assert "mapper faulty: map() hung" in session.safety.message
     assert not any(re.match(r"stall( ×\d+)?: mapper", e) for e in session.events)
     # why it is a hang: the thread waited (slept), or it computed past the timeout
     found = re.search(r"; since the tick began ([\d.]+) ms on the CPU and (\d+) voluntary "
@@ -870,11 +870,14 @@ def test_a_task_view_that_is_not_a_task_view_is_a_plugin_fault():
     session = Session(load_profile("profiles/demo-mujoco.toml"))
     session.open()
     try:
-        session.task.view = lambda state: "garbage"
+        def view(state):
+            return "garbage"
+
+        session.task.view = view
         session.start_trial()
         session.tick(0)
         assert Status.PLUGIN_FAULT in session.governor.latched
-        assert "task.view returned str, not a TaskView" in " ".join(session.events)
+        assert "task pick-place: view() returned str, not a TaskView" in " ".join(session.events)
     finally:
         session.close()
 

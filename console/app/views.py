@@ -471,6 +471,8 @@ class StatusView:
     ticks: int = 0
     recording: str = ""
     recording_bytes: int = 0
+    rejected: tuple[tuple[str, int], ...] = ()
+    """Samples the engine rejected per source role (INVALID_INPUT), roles with any."""
 
     @classmethod
     def from_snapshot(cls, snap: Snapshot) -> StatusView:
@@ -479,7 +481,7 @@ class StatusView:
             SourceHealth(s.name, round(s.rate_hz), round(s.age_s, 3) if math.isfinite(s.age_s)
                          else s.age_s, s.drops, s.connected, s.error) for s in snap.sources)
         return cls(sources, round(snap.tick_p99_us), snap.deadline_misses, snap.ticks,
-                   snap.recording, snap.recording_bytes // 1024 * 1024)
+                   snap.recording, snap.recording_bytes // 1024 * 1024, snap.rejected)
 
 
 def source_is_bad(s: SourceHealth) -> bool:
@@ -498,8 +500,10 @@ def format_bytes(n: int) -> str:
 
 
 def render_status(view: StatusView, width: int = 50) -> Text:
-    """One row per source (red when disconnected or stale), engine timing, recording."""
+    """One row per source (red when disconnected or stale; the samples the engine
+    rejected after its link), engine timing, recording."""
     text = Text()
+    rejected = dict(view.rejected)
     text.append(f"{'source':<10}{'rate':>7}{'age':>9}{'drops':>7}  link\n", style="bold dim")
     if not view.sources:
         text.append("no sources yet\n", style="dim")
@@ -509,6 +513,8 @@ def render_status(view: StatusView, width: int = 50) -> Text:
         link = "ok" if s.connected else "DISCONNECTED"
         if s.connected and not (s.age_s <= STALE_AGE_S):
             link = "STALE"
+        if rejected.get(s.name):
+            link = f"{link}, {rejected[s.name]} rejected"
         if s.error:
             link = f"{link}: {s.error}"
         row = Text(f"{s.name[:9]:<10}{s.rate_hz:>4.0f} Hz{age:>9}{s.drops:>7}  {link}",

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from console.errors import EngineError
-from console.types import Snapshot
+from console.types import Snapshot, SourceHealth, TaskView, TrialResult
 
 RING = 1 << 17
 """Tick durations kept for the percentiles (≈ 4.4 min at 500 Hz)."""
@@ -37,6 +37,10 @@ class Outputs:
     governor: Any
     safety: Any
     _call: Any  # Session._call
+    _name: Any  # Session._name
+    _scales: Any  # Session._scales
+    _scale_label: Any  # Session._scale_label
+    validity: Any  # Session.validity
     _loop_core: Any  # Session._loop_core
 
     def tick_percentiles(self, recent: int | None = None) -> tuple[float, float]:
@@ -71,9 +75,9 @@ class Outputs:
         """The immutable view the UI draws."""
         st = self.state
         assert st is not None
-        view = self._call("task.view", self.task.view, st)
-        health = tuple(self._call(f"input {r}", s.health, self.now_ns)
-                       for r, s in self.sources.items())
+        view = self._call(self._name(self.task), self.task.view, st, expect=TaskView)
+        health = tuple(self._call(self._name(s), s.health, self.now_ns, expect=SourceHealth)
+                       for s in self.sources.values())
         cmd_target = None
         for sample in self.latest.values():
             if "target" in sample.values:
@@ -81,7 +85,7 @@ class Outputs:
         gesture = next((s.gesture for s in self.latest.values() if s.gesture is not None), None)
         return Snapshot(
             t_ns=self.now_ns, mode=self.fsm.mode.value, safety=self.safety, gesture=gesture,
-            scales=tuple(self.mapper.scales().items()),
+            scales=tuple(self._scales().items()),
             force=tuple(float(x) for x in st.force), torque=tuple(float(x) for x in st.torque),
             vibration_hz=self.vibration, eef=tuple(float(x) for x in st.position),
             target=cmd_target,
@@ -90,6 +94,7 @@ class Outputs:
             goals=tuple((k, tuple(float(x) for x in v[:4])) for k, v in
                         (view.goals.items() if view else ())),
             sources=tuple(h for h in health if h is not None),
+            rejected=tuple(sorted(self.validity.rejected.items())),
             tick_p99_us=self._recent_p99(), deadline_misses=self.deadline_misses,
             recent_misses=tuple(self.misses),
             ticks=self.ticks, trial=self.trial, trial_running=self.trial_running,
@@ -101,16 +106,20 @@ class Outputs:
 
     def report(self, wall_s: float) -> dict[str, Any]:
         """The ``teleop run --json`` object."""
-        result = self.results[-1][1] if self.results else self.task.result()
+        result = self.results[-1][1] if self.results else self._call(
+            self._name(self.task), self.task.result, fallback=TrialResult(
+                self.profile.task.plugin, success=False), expect=TrialResult)
         p50, p99 = self.tick_percentiles()
         sim_s = self.ticks * self.period_s
         out: dict[str, Any] = {
             "profile": self.profile.name, "task": self.profile.task.plugin, "seed": self.seed,
-            "scale": self.mapper.scale_label(), "ticks": self.ticks, "sim_time_s": sim_s,
+            "scale": self._scale_label(), "ticks": self.ticks, "sim_time_s": sim_s,
             "wall_time_s": wall_s, "realtime_factor": sim_s / wall_s if wall_s > 0 else None,
             "deadline_misses": self.deadline_misses if self.realtime else None,
             "tick_p50_us": p50, "tick_p99_us": p99,
             "safety_events": dict(sorted(self.safety_events.items())),
+            "rejected_samples": {**dict.fromkeys(self.sources, 0),
+                                 **self.validity.rejected},
             "latched": sorted(c.name for c in {*self.safety.latched, *(
                 self.governor.latched if self.governor is not None else ())}),
         }
@@ -160,12 +169,16 @@ def _attachments_of(plugin: Any) -> Mapping[str, tuple[str, bytes]]:
         EngineError: it raised, or returned something else than attachments; the message
             names the plugin.
     """
+    from console.engine.guard import is_shutdown, signals_seen
     from console.recording import attachments_problem
 
     who = f"plugin {type(plugin).name or type(plugin).__name__}"
+    before = signals_seen()
     try:
         found = plugin.attachments()
-    except Exception as exc:
+    except BaseException as exc:
+        if is_shutdown(exc, before):
+            raise
         raise EngineError(f"{who}: attachments() raised {type(exc).__name__}: {exc}") from exc
     problem = attachments_problem(found)
     if problem:

@@ -29,21 +29,35 @@ except ImportError:  # pragma: no cover - not Linux
     RUSAGE_THREAD = None
 
 from console.engine.commands import CommandKind, OperatorCommand
+from console.engine.guard import (
+    Guarded,
+    SignalMark,
+    construct,
+    is_shutdown,
+    label,
+    raised,
+    signals_seen,
+    wrong_type,
+)
 from console.engine.outputs import RING, Outputs
 from console.engine.realtime import IdleLatencyRequest, claim_core, claim_fifo, loop_core
+from console.engine.validity import Validity
 from console.errors import ConsoleError, EngineError
 from console.interfaces import InputSource, Mapper, PluginContext, Task
 from console.modes import ModeMachine
-from console.profiles import PluginSpec, Profile, user_dir
+from console.profiles import Profile, user_dir
 from console.safety import Governor
 from console.types import (
     Command,
     DeadlineMiss,
+    Feedback,
+    Limits,
     ModeEvent,
     RobotState,
     SafetyStatus,
     Sample,
     Status,
+    TaskStatus,
     TaskView,
     TrialResult,
 )
@@ -71,7 +85,7 @@ def _valid_command(cmd: Any) -> bool:
         return False
 
 
-class Session(Outputs):
+class Session(Guarded, Outputs):
     """One profile's plugins wired into the loop.
 
     Args:
@@ -107,17 +121,28 @@ class Session(Outputs):
         base = PluginContext(seed=self.seed, period_s=self.period_s, user_dir=user_dir(),
                              profile_name=profile.name, profile=effective,
                              profile_path=profile.path, recorded=recorded)
-        make = lambda kind, spec, role: self.registry.get(kind, spec.plugin)(  # noqa: E731
-            spec.options, replace(base, role=role))
+        make = lambda kind, spec, role: construct(  # noqa: E731
+            self.registry.get(kind, spec.plugin), kind, role, spec.options,
+            replace(base, role=role))
         self.sources: dict[str, InputSource] = {
             role: make("input", spec, role) for role, spec in profile.inputs.items()}
         self.mapper: Mapper = make("mapper", profile.mapper, "mapper")
         self.backend = make("backend", profile.backend, "backend")
         self.task: Task = make("task", profile.task, "task")
         self.sinks = {role: make("feedback", spec, role) for role, spec in profile.feedback.items()}
-        # who each input is in fault messages (built once: the tick names them every time)
-        self._input_names = {role: f"input {role}" for role in (*self.sources, "keyboard")}
+        # who each plugin is in fault lines (built once: the tick names them every time)
+        self._who: dict[int, str] = {
+            id(self.mapper): label("mapper", "mapper", self.mapper),
+            id(self.backend): label("backend", "backend", self.backend),
+            id(self.task): label("task", "task", self.task),
+            **{id(src): label("input", role, src) for role, src in self.sources.items()},
+            **{id(sink): label("feedback", role, sink) for role, sink in self.sinks.items()}}
+        self._input_names = {role: self._name(src) for role, src in self.sources.items()}
         self._make = make
+        self.validity = Validity(profile.safety.valid_resume_s)
+        """INVALID_INPUT episodes and rejected samples per source (``rejected``)."""
+        self._reanchor = False  # an invalid episode closed this tick: re-anchor first
+        self._signals = SignalMark()
         self.fsm = ModeMachine()
         self.governor: Governor | None = None
         self.state: RobotState | None = None
@@ -173,21 +198,22 @@ class Session(Outputs):
         if self._opened:
             return
         self._opened = True
-        self.backend.open()
-        limits = self.backend.limits()
-        self.governor = Governor(self.profile.safety, limits, self.backend.jacobian)
+        self._signals.on()
+        backend = self.backend
+        self._setup(backend, backend.open)
+        limits = self._setup(backend, backend.limits, expect=Limits)
+        self.governor = Governor(self.profile.safety, limits, self._jacobian)
         self._workspace = None if limits.workspace_min.size != 3 else (
             tuple(float(x) for x in limits.workspace_min),
             tuple(float(x) for x in limits.workspace_max))
-        for src in self.sources.values():
-            src.open()
-        for sink in self.sinks.values():
-            sink.open()
+        for plugin in [*self.sources.values(), *self.sinks.values()]:
+            self._setup(plugin, plugin.open)
         if self.record_path is not None:
             self._open_recording()
-        self.state = self.backend.home(self.task.reset(self._trial_rng()))
+        setup = self._setup(self.task, self.task.reset, self._trial_rng())
+        self.state = self._setup(backend, backend.home, setup, expect=RobotState)
         self._homed_at = self.ticks
-        self.mapper.reset(self.state)
+        self._setup(self.mapper, self.mapper.reset, self.state)
         self._hook("session_started", session=self)
 
     def close(self) -> None:
@@ -204,13 +230,12 @@ class Session(Outputs):
         self._command_zero()
         for plugin in [*self.sources.values(), *self.sinks.values(), self.backend,
                        *(self._kb or ())[:1]]:
-            try:
-                plugin.close()
-            except Exception as exc:  # closing must finish the others and the recording
-                self.events.append(f"close {plugin.name}: {exc}")
+            self._close_plugin(plugin)  # closing must finish the others and the recording
+        self._log_event("session_end", {"rejected_samples": dict(self.validity.rejected)})
         if self.recorder is not None:
             self.recorder.close(complete=True)
         self._hook("session_finished", session=self, results=[r for _, r in self.results])
+        self._signals.off()
 
     def _command_zero(self) -> None:
         """Send the backend a zero twist (the gripper as it was) and record it as the last
@@ -219,15 +244,10 @@ class Session(Outputs):
         if self.governor is None:
             return
         zero = Command(np.zeros(6), self._gripper_out)
-        self._call("backend.send", self.backend.send, zero)
+        self._call(self._name(self.backend), self.backend.send, zero)
         if self.recorder is not None:
             self.recorder.log("/command/governed", self.now_ns + self.period_ns, {
                 "twist": zero.twist, "gripper": zero.gripper, "code": self.safety.code.name})
-
-    def _hook(self, name: str, **kwargs: Any) -> None:
-        pm = self.registry.pm
-        if pm is not None:
-            getattr(pm.hook, name)(**kwargs)
 
     def _trial_rng(self) -> np.random.Generator:
         return np.random.default_rng([self.seed, self.trial])
@@ -241,20 +261,24 @@ class Session(Outputs):
             return
         assert self.governor is not None
         if self.trial > 0 or self.ticks != self._homed_at:
-            self.state = self.backend.home(self.task.reset(self._trial_rng()))
+            setup = self._call(self._name(self.task), self.task.reset, self._trial_rng())
+            if setup is not None:
+                self.state = self._call(self._name(self.backend), self.backend.home, setup,
+                                        fallback=self.state, expect=RobotState)
             self._homed_at = self.ticks
         self.trial += 1
         self.fsm.reset()
         self.governor.reset_motion()
         assert self.state is not None
-        self.mapper.reset(self.state)
+        self._call(self._name(self.mapper), self.mapper.reset, self.state)
         self.trial_running = True
         self.task_done = False
         self._log_event("trial_start", {"trial": self.trial})
 
     def stop_trial(self) -> TrialResult:
-        """End the running trial and keep its result."""
-        result = self.task.result()
+        """End the running trial and keep its result: failed (``success`` False) when the
+        task's ``result()`` fails or a PLUGIN_FAULT is latched."""
+        result = self._trial_result()
         if self.trial_running:
             self.trial_running = False
             rec = self.recorder
@@ -262,27 +286,40 @@ class Session(Outputs):
                 self._fault(f"recording failed: {rec.error}")  # as a real-time tick would
             if rec is not None and rec.error and result.success:
                 result = dataclasses.replace(result, success=False)  # not a clean trial
-            self.results.append((self.mapper.scale_label(), result))
-            self._log_event("trial_stop", {"trial": self.trial})
+            scale = self._scale_label()
+            self.results.append((scale, result))
+            self._log_event("trial_stop", {"trial": self.trial,
+                                           "rejected_samples": dict(self.validity.rejected)})
             if self.recorder is not None:
                 self.recorder.log("/trial/result", self.now_ns,
-                                  {"trial": self.trial, "scale": self.mapper.scale_label(),
+                                  {"trial": self.trial, "scale": scale,
                                    **result.to_dict()})
         return result
 
     # ------------------------------------------------------------------ the tick
 
-    def _call(self, who: str, fn: Callable, *args: Any, fallback: Any = None) -> Any:
-        """Run a plugin method; an exception or a hang latches PLUGIN_FAULT."""
+    def _call(self, who: str, fn: Callable, *args: Any, fallback: Any = None,
+              expect: type | tuple[type, ...] | None = None) -> Any:
+        """Run a plugin method, ``who`` naming its plugin (``guard.label``). Whatever it
+        raises (``BaseException`` too: a plugin's own ``SystemExit`` or
+        ``KeyboardInterrupt``; a real SIGINT's passes through), a result that is not an
+        ``expect``, or a hang latches PLUGIN_FAULT naming plugin and method; ``fallback``
+        is returned instead."""
+        before = signals_seen()
         t0 = _clock()
         try:
             out = fn(*args)
-        except Exception as exc:
-            self._fault(f"{who} raised {type(exc).__name__}: {exc}")
+        except BaseException as exc:
+            if is_shutdown(exc, before):
+                raise
+            self._fault(f"{who}: {fn.__name__}() {raised(exc)}")
             return fallback
         elapsed = _clock() - t0
         if elapsed > self.hang_s:
-            self._overran(who, elapsed)
+            self._overran(f"{who}: {fn.__name__}()", elapsed)
+        if expect is not None and not isinstance(out, expect):
+            self._fault(f"{who}: {fn.__name__}() {wrong_type(out, expect)}")
+            return fallback
         return out
 
     def _overran(self, who: str, elapsed: float) -> None:
@@ -359,7 +396,6 @@ class Session(Outputs):
         (s), the last invalid sample's problem or "")."""
         view = None
         events: list[ModeEvent] = []
-        problem = ""
         sources = self.sources
         if self.keyboard and self._kb is not None:
             sources = {**sources, "keyboard": self._kb[0]}
@@ -368,37 +404,32 @@ class Session(Outputs):
             if type(src).observe is not InputSource.observe and self._call(
                     who, src.wants_view, now_ns, fallback=False):
                 if view is None:  # a simulated operator looks: one view for all of them
-                    view = self._call("task.view", self.task.view, state)
-                    if isinstance(view, TaskView):
+                    view = self._call(self._name(self.task), self.task.view, state,
+                                      expect=TaskView)
+                    if view is not None:
                         # ``_value_`` is what ``.value`` returns, without its two calls
-                        view = view.on_console(self.fsm.mode._value_, self.mapper.scales(),
+                        view = view.on_console(self.fsm.mode._value_, self._scales(),
                                                self.safety.code, self.trial)
-                    elif view is not None:
-                        self._fault(f"task.view returned {type(view).__name__}, not a TaskView")
-                        view = None
                 if view is not None:
                     self._call(who, src.observe, state, view)
-            sample = self._call(who, src.read, now_ns)
-            if sample is None:
-                continue
-            if not isinstance(sample, Sample):
-                self._fault(f"input {role} returned {type(sample).__name__}, not a Sample")
+            sample = self._call(who, src.read, now_ns, expect=(Sample, type(None)))
+            if sample is None or sample is self.latest.get(role):
                 continue
             if self.recorder is not None:  # with its gesture and truth
                 self.recorder.log_sample(sample, now_ns)
             events.extend(sample.events)
-            if not sample.valid:
-                problem = f"input {role}: {sample.reason or 'invalid sample'}"
-                continue
-            self.latest[role] = sample
-        return events, self._input_age(now_ns, sources), problem
+            self._judge(role, src, sample, now_ns)
+        self._close_episodes(now_ns)
+        return events, self._input_age(now_ns, sources), self.validity.problem()
 
     def _fsm(self, events: list[ModeEvent], now_ns: int, age: float, state: RobotState) -> None:
         """The mode FSM takes the events; a source that is fresh again re-anchors."""
         self._apply_events(events, now_ns)
         stale = not math.isfinite(age) or age > self.profile.safety.input_timeout_s
-        if self._stale and not stale:
-            self._call("mapper.reset", self.mapper.reset, state)  # reacquired: re-anchor
+        if (self._stale and not stale) or self._reanchor:  # reacquired, or valid again
+            mapper = self._kb[1] if (self.keyboard and self._kb) else self.mapper
+            self._call(self._name(mapper), mapper.reset, state)
+            self._reanchor = False
         self._stale = stale
 
     def _map(self, state: RobotState, dt: float) -> tuple[Command, float]:
@@ -407,10 +438,13 @@ class Session(Outputs):
         samples = self.latest
         if mapper is not self.mapper:  # keyboard driving: the keyboard's sample only
             samples = {k: v for k, v in self.latest.items() if k == "keyboard"}
-        cmd = self._call("mapper", mapper.map, samples, self.fsm.mode, state, dt)
+        who = self._name(mapper)
+        cmd = self._call(who, mapper.map, samples, self.fsm.mode, state, dt)
         if not _valid_command(cmd):
             if cmd is not None:
-                self._fault(f"mapper {mapper.name} returned garbage: {cmd!r:.80}")
+                self._fault(f"{who}: map() returned garbage: {cmd!r:.80}")
+            cmd = Command.hold()
+        elif self._implausible(who, cmd.twist):
             cmd = Command.hold()
         gripper = self.fsm.gripper if cmd.gripper is None else min(max(float(cmd.gripper), 0.0),
                                                                    1.0)
@@ -429,24 +463,23 @@ class Session(Outputs):
 
     def _robot(self, governed: Command, state: RobotState, dt: float) -> RobotState:
         """Send, step, and read the robot; the previous state when the backend fails."""
-        self._call("backend.send", self.backend.send, governed)
-        self._call("backend.step", self.backend.step, dt)
-        new_state = self._call("backend.state", self.backend.state, fallback=state)
-        if not isinstance(new_state, RobotState):
-            self._fault("backend.state returned garbage")
-            new_state = state
+        who = self._name(self.backend)
+        self._call(who, self.backend.send, governed)
+        self._call(who, self.backend.step, dt)
+        new_state = self._call(who, self.backend.state, fallback=state, expect=RobotState)
         self.state = new_state
         return new_state
 
     def _feed(self, new_state: RobotState, events: list[ModeEvent]) -> None:
         """Score the running trial; feed the wrench back."""
         if self.trial_running:
-            status = self._call("task", self.task.update, new_state, self.safety, events)
+            status = self._call(self._name(self.task), self.task.update, new_state, self.safety,
+                                events, expect=TaskStatus)
             if status is not None and status.done:
                 self.task_done = True
-        for role, sink in self.sinks.items():
-            fb = self._call(f"feedback {role}", sink.feed, new_state.force, new_state.torque,
-                            self.safety)
+        for sink in self.sinks.values():
+            fb = self._call(self._name(sink), sink.feed, new_state.force, new_state.torque,
+                            self.safety, expect=Feedback)
             if fb is not None:
                 self.vibration = tuple(float(x) for x in fb.vibration_hz)
 
@@ -524,19 +557,11 @@ class Session(Outputs):
 
     def _recover(self, _: Any) -> None:
         self.governor.recover()
-        self.mapper.reset(self.state)
+        self._call(self._name(self.mapper), self.mapper.reset, self.state)
         self.events.append("recover: latches cleared; robot held until new motion")
 
     def _toggle_trial(self, _: Any) -> None:
         self.stop_trial() if self.trial_running else self.start_trial()
-
-    def _set_scale(self, value: tuple[str, float]) -> None:
-        name, new = value
-        try:
-            self.mapper.set_scale(name, float(new))
-            self.mapper.reset(self.state)
-        except ValueError as exc:
-            self.events.append(f"scale: {exc}")
 
     def _clutch(self, _: Any) -> None:
         self._apply_events([ModeEvent.CLUTCH], self.now_ns)
@@ -549,7 +574,7 @@ class Session(Outputs):
 
     def _key(self, value: Any) -> None:
         if self.keyboard and self._kb is not None:
-            self._kb[0].key(str(value), self.now_ns)
+            self._call(self._name(self._kb[0]), self._kb[0].key, str(value), self.now_ns)
 
     def between_ticks(self, commands: Iterable[OperatorCommand]) -> bool:
         """What a console's engine does after each tick: apply the operator's commands
@@ -565,22 +590,6 @@ class Session(Outputs):
         if self.task_done and self.trial_running:
             self.stop_trial()
         return applied
-
-    def _set_keyboard(self, on: bool) -> None:
-        if on and self._kb is None:
-            src = self._make("input", PluginSpec("keyboard", self._defaults("input", "keyboard")),
-                             "keyboard")
-            mapper = self._make("mapper", PluginSpec(
-                "passthrough", self._defaults("mapper", "passthrough")), "keyboard")
-            src.open()
-            self._kb = (src, mapper)
-        self.keyboard = on
-        assert self.state is not None
-        (self._kb[1] if on and self._kb else self.mapper).reset(self.state)
-        self.events.append(f"keyboard driving {'on' if on else 'off'}")
-
-    def _defaults(self, kind: str, name: str) -> dict[str, Any]:
-        return {o.name: o.default for o in self.registry.get(kind, name).options}
 
     # ------------------------------------------------------------------ loops
 
