@@ -242,11 +242,26 @@ def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
     if wanted is not None and wanted not in CORE_COMMANDS:
         from console.plugins import registry
 
-        for name, (help_text, configure, _, _pkg) in sorted(registry().commands.items()):
+        for name, (help_text, configure, _, pkg) in sorted(registry().commands.items()):
             p = sub.add_parser(name, help=help_text, description=help_text)
             _add_common(p)
-            configure(p)
+            _plugin_command(name, pkg, "configure", configure, p)
     return parser
+
+
+def _plugin_command(name: str, package: str, what: str, fn: object, arg: object) -> object:
+    """A plugin command's ``configure(parser)`` or ``run(args)``: a ``ConsoleError`` is
+    the command's own message; anything else is one line naming command and package."""
+    from console.errors import ConsoleError, PluginError
+
+    try:
+        return fn(arg)  # type: ignore[operator]
+    except ConsoleError:
+        raise
+    except Exception as exc:
+        text = str(exc).strip().splitlines()
+        raise PluginError(f"command {name!r} of plugin package {package!r}: {what}() raised "
+                          f"{type(exc).__name__}" + (f": {text[0]}" if text else "")) from exc
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -270,7 +285,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return int(module.run(args) or 0)
         from console.plugins import registry
 
-        return int(registry().commands[args.command][2](args) or 0)
+        _, _, run, pkg = registry().commands[args.command]
+        return int(_plugin_command(args.command, pkg, "run", run, args) or 0)
     except ProfileError as exc:
         for line in exc.problems:
             print(line, file=sys.stderr)

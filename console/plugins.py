@@ -147,7 +147,7 @@ def load(plugins_dir: str | Path | None = None) -> Registry:
             continue
         try:
             modules.append((ep.name, ep.load()))
-        except Exception as exc:  # a broken package is skipped, and remembered
+        except (Exception, SystemExit) as exc:  # a broken package is skipped, and remembered
             reg.failures[ep.name] = f"{label}: {_short(exc)}"
     if plugins_dir is not None:
         folder = Path(plugins_dir)
@@ -162,7 +162,7 @@ def load(plugins_dir: str | Path | None = None) -> Registry:
                 sys.modules[name] = module
                 spec.loader.exec_module(module)
                 modules.append((str(path), module))
-            except Exception as exc:
+            except (Exception, SystemExit) as exc:
                 reg.failures[str(path)] = f"{path}: {_short(exc)}"
     for package, module in modules:
         try:
@@ -171,8 +171,14 @@ def load(plugins_dir: str | Path | None = None) -> Registry:
             continue
         for impl in pm.hook.register_cli_commands.get_hookimpls():
             if impl.plugin is module:
-                impl.function(register=lambda name, help, configure, run, p=package:
-                              _add_command(reg, name, help, configure, run, p))
+                try:
+                    impl.function(register=lambda name, help, configure, run, p=package:
+                                  _add_command(reg, name, help, configure, run, p))
+                except PluginError:
+                    raise
+                except (Exception, SystemExit) as exc:  # a broken hook: the package is skipped
+                    reg.failures[package] = (f"{package}: register_cli_commands raised "
+                                             f"{_short(exc)}")
         for kind, hook in HOOKS.items():
             impls = [i for i in getattr(pm.hook, hook).get_hookimpls() if i.plugin is module]
             for impl in impls:
@@ -180,7 +186,7 @@ def load(plugins_dir: str | Path | None = None) -> Registry:
                     impl.function(register=lambda cls, k=kind, p=package: reg._add(k, cls, p))
                 except PluginError:
                     raise
-                except Exception as exc:
+                except (Exception, SystemExit) as exc:
                     reg.failures[package] = f"{package}: {hook} raised {_short(exc)}"
     return reg
 

@@ -121,6 +121,8 @@ def analyse(path: str | Path) -> dict[str, Any]:
     mode = "STANDBY"
     safety_events: dict[str, int] = {}
     stalls = 0  # plugin calls the machine held past plugin_timeout_s (engine "stall" events)
+    rejected: dict[str, int] = {}  # samples the engine rejected per source (INVALID_INPUT)
+    invalid_episodes = 0
     prev_active: set[str] = set()
     t0 = rec.t_start_ns
     for m in rec.messages(["/trial/result", "/robot/eef", "/operator/truth", "/robot/wrench",
@@ -128,6 +130,12 @@ def analyse(path: str | Path) -> dict[str, Any]:
         p = m.payload
         if m.topic == "/trial/events":
             stalls += p.get("event") == "stall"
+            counts = p.get("rejected_samples")
+            if isinstance(counts, dict):  # the session's totals so far (trial_stop, end)
+                rejected = {str(k): int(v) for k, v in counts.items()
+                            if isinstance(v, int) and not isinstance(v, bool)}
+            elif p.get("event") == "invalid_input":
+                invalid_episodes += 1
         elif m.topic == "/trial/result":
             trials.append(_trial_row(p))
         elif m.topic == "/robot/eef":
@@ -162,6 +170,7 @@ def analyse(path: str | Path) -> dict[str, Any]:
         "max_force_n": round(max(force), 6) if force else None,
         "time_over_threshold_s": round(sum(period for f in force if f >= ft), 6),
         "safety_events": dict(sorted(safety_events.items())), "loop_stalls": stalls,
+        "rejected_samples": dict(sorted(rejected.items())), "invalid_episodes": invalid_episodes,
         "eef_samples": len(eef), "hand_samples": len(hand),
     }
     return {**out, "status": status, "damage": list(rec.damage), "session": session,
@@ -237,6 +246,11 @@ def _text(files: list[dict], rows: list[dict]) -> str:
                        f"over {s['f_threshold_n']:g} N for {st['time_over_threshold_s']:.3f} s, "
                        f"safety events {st['safety_events'] or 'none'}, "
                        f"loop stalls {st['loop_stalls']}")
+            rej = st.get("rejected_samples")
+            if rej and any(rej.values()):
+                out.append("  rejected samples (INVALID_INPUT): " + ", ".join(
+                    f"{role} {n}" for role, n in rej.items()) +
+                    f" in {st['invalid_episodes']} episode{'s' * (st['invalid_episodes'] != 1)}")
         if not f["trials"] and f["status"] != "unreadable":
             out.append("  no trial result recorded (the trial did not finish in this file)")
     if rows:

@@ -182,13 +182,15 @@ class Guarded:
         return jac if jac is None or isinstance(jac, np.ndarray) else None
 
     def _hook(self, name: str, **kwargs: Any) -> None:
-        """Call an observer hook; one that raises is a PLUGIN_FAULT (once the governor
-        exists; an event in any case), and the other observers still run."""
+        """Call an observer hook; one that raises latches PLUGIN_FAULT (recorded while the
+        recording is open: not after ``session_finished``'s close), and the other
+        observers still run."""
         def fault(why: str) -> None:
-            if self.governor is not None:
+            if name != "session_finished":
                 self._fault(why)
-            else:
-                self.events.append(f"PLUGIN_FAULT: {why}")
+                return
+            self.events.append(f"PLUGIN_FAULT: {why}")
+            self.governor.latch(Status.PLUGIN_FAULT, why)
 
         call_hooks(self.registry.pm, name, fault, **kwargs)
 
