@@ -5,7 +5,8 @@ RuntimeError; ``exit``: ``SystemExit``; ``interrupt``: ``KeyboardInterrupt``; ``
 value of the wrong type) and ``at`` (the call of that method that misbehaves, 1 = the
 first; the constructor misbehaves when ``method = "init"``). ``bad-source`` also sends bad
 *values* (``values``: ``nan``, ``huge``, ``shape``, ``outside``, ``marked``) from
-``at_s`` for ``for_s`` seconds of engine time; ``bad-mapper`` commands ``twist``.
+``at_s`` for ``for_s`` seconds of engine time after its first read; ``bad-mapper``
+commands ``twist``.
 ``jumpy`` wraps a registered source and moves one value by ``offset`` between ``at_s`` and
 ``at_s + for_s`` (a tracking jump), or scales it (a quaternion glitch).
 """
@@ -103,7 +104,9 @@ class BadSource(_Bad, InputSource):
     def read(self, now_ns: int):
         twist = np.array([0.0, 0.0, 0.0, 0.05, 0.0, 0.0])
         valid, reason = True, ""
-        t = now_ns * 1e-9
+        if self._first:
+            self._t0 = now_ns  # times are from the first read (real time: a monotonic clock)
+        t = (now_ns - self._t0) * 1e-9
         how = self.opts["values"]
         if how and self.opts["at_s"] <= t < self.opts["at_s"] + self.opts["for_s"]:
             if how == "nan":
