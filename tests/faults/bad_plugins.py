@@ -13,6 +13,8 @@ commands ``twist``.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 
 from console import (
@@ -261,6 +263,7 @@ class Jumpy(InputSource):
     description = "wraps a source; moves (or scales) one value for a while"
     kind = "hands"
     options = (Option("inner", "str", "leap-sim", "the registered source wrapped"),
+               Option("inner_options", "str", "{}", "its options (JSON)"),
                Option("key", "str", "right_palm", "the value glitched"),
                Option("offset", "floats", [], "added to the value (its units)"),
                Option("scale", "float", 1.0, "multiplies the value (1 = not)"),
@@ -273,7 +276,7 @@ class Jumpy(InputSource):
         from console.plugins import registry
 
         cls = registry().get("input", self.opts["inner"])
-        self.inner = cls({}, context)
+        self.inner = cls(json.loads(self.opts["inner_options"]), context)
         self.kind = cls.kind
         self.bounds = cls.bounds
         self.glitched: list[int] = []  # engine times (ns) of the samples glitched
