@@ -4,7 +4,8 @@ For every recording: its state (complete, incomplete, damaged: each problem on a
 the session (profile, seed), and every trial result it holds; across files the paper's
 Table 6 scoreboard (ratio, trial, touch, boundary, time, best marked ``*``), per-phase
 times, max force, time over ``F_threshold``, FORCE_STOPs, safety events and the loop's
-stalls (plugin calls the machine held past the timeout: the engine's ``stall`` events). A
+stalls (plugin calls the machine held past the timeout: the engine's ``stall`` events), the
+samples the engine rejected per source (INVALID_INPUT) and its episodes. A
 damaged or truncated file is reported with what could be read (forces and safety events
 come from the streams when no result was recorded). ``--plot DIR`` writes PNG figures per
 file: EEF path vs the operator's hand path, the force profile with the ``F_threshold`` /

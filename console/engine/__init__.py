@@ -3,6 +3,8 @@
 - ``session``: ``Session`` (the loop and its stages), ``run_headless``;
 - ``commands``: ``OperatorCommand`` and its ``CommandKind``;
 - ``outputs``: the session's snapshot, report and recording set-up;
+- ``guard``: the guard around every plugin call (``label``, ``construct``, ``Guarded``);
+- ``validity``: INVALID_INPUT episodes and rejected samples per source (``Validity``);
 - ``realtime``: the loop's core (``loop_core``), ``SCHED_FIFO``, PM QoS;
 - ``transport``: ``EngineHandle``, ``InlineEngine``, ``ProcessEngine``, ``start_engine``;
 - ``process``: the engine's own process (``python -m console.engine.process``).
