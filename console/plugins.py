@@ -196,7 +196,7 @@ def load(plugins_dir: str | Path | None = None) -> Registry:
             continue
         try:
             modules.append((ep.name, ep.load()))
-        except Exception as exc:  # a broken package is skipped, and remembered
+        except (Exception, SystemExit) as exc:  # a broken package is skipped, and remembered
             reg.failures[ep.name] = f"{label}: {_short(exc)}"
     if plugins_dir is not None:
         folder = Path(plugins_dir)
@@ -211,7 +211,7 @@ def load(plugins_dir: str | Path | None = None) -> Registry:
                 sys.modules[name] = module
                 spec.loader.exec_module(module)
                 modules.append((str(path), module))
-            except Exception as exc:
+            except (Exception, SystemExit) as exc:
                 reg.failures[str(path)] = f"{path}: {_short(exc)}"
     for package, module in modules:
         try:
@@ -225,8 +225,9 @@ def load(plugins_dir: str | Path | None = None) -> Registry:
                                   _add_command(reg, name, help, configure, run, p))
                 except PluginError:
                     raise
-                except Exception as exc:  # its commands are missing; the others work
-                    reg.failures[package] = f"{package}: register_cli_commands raised {_short(exc)}"
+                except (Exception, SystemExit) as exc:  # a broken hook: the package is skipped
+                    reg.failures[package] = (f"{package}: register_cli_commands raised "
+                                             f"{_short(exc)}")
         for kind, hook in HOOKS.items():
             impls = [i for i in getattr(pm.hook, hook).get_hookimpls() if i.plugin is module]
             for impl in impls:
@@ -234,7 +235,7 @@ def load(plugins_dir: str | Path | None = None) -> Registry:
                     impl.function(register=lambda cls, k=kind, p=package: reg._add(k, cls, p))
                 except PluginError:
                     raise
-                except Exception as exc:
+                except (Exception, SystemExit) as exc:
                     reg.failures[package] = f"{package}: {hook} raised {_short(exc)}"
     return reg
 

@@ -4,7 +4,8 @@ For every recording: its state (complete, incomplete, damaged: each problem on a
 the session (profile, seed), and every trial result it holds; across files the paper's
 Table 6 scoreboard (ratio, trial, touch, boundary, time, best marked ``*``), per-phase
 times, max force, time over ``F_threshold``, FORCE_STOPs, safety events and the loop's
-stalls (plugin calls the machine held past the timeout: the engine's ``stall`` events). A
+stalls (plugin calls the machine held past the timeout: the engine's ``stall`` events), the
+samples the engine rejected per source (INVALID_INPUT) and its episodes. A
 damaged or truncated file is reported with what could be read (forces and safety events
 come from the streams when no result was recorded). ``--plot DIR`` writes PNG figures per
 file: EEF path vs the operator's hand path, the force profile with the ``F_threshold`` /
@@ -121,6 +122,8 @@ def analyse(path: str | Path) -> dict[str, Any]:
     mode = "STANDBY"
     safety_events: dict[str, int] = {}
     stalls = 0  # plugin calls the machine held past plugin_timeout_s (engine "stall" events)
+    rejected: dict[str, int] = {}  # samples the engine rejected per source (INVALID_INPUT)
+    invalid_episodes = 0
     prev_active: set[str] = set()
     t0 = rec.t_start_ns
     for m in rec.messages(["/trial/result", "/robot/eef", "/operator/truth", "/robot/wrench",
@@ -128,6 +131,12 @@ def analyse(path: str | Path) -> dict[str, Any]:
         p = m.payload
         if m.topic == "/trial/events":
             stalls += p.get("event") == "stall"
+            counts = p.get("rejected_samples")
+            if isinstance(counts, dict):  # the session's totals so far (trial_stop, end)
+                rejected = {str(k): int(v) for k, v in counts.items()
+                            if isinstance(v, int) and not isinstance(v, bool)}
+            elif p.get("event") == "invalid_input":
+                invalid_episodes += 1
         elif m.topic == "/trial/result":
             trials.append(_trial_row(p))
         elif m.topic == "/robot/eef":
@@ -162,6 +171,7 @@ def analyse(path: str | Path) -> dict[str, Any]:
         "max_force_n": round(max(force), 6) if force else None,
         "time_over_threshold_s": round(sum(period for f in force if f >= ft), 6),
         "safety_events": dict(sorted(safety_events.items())), "loop_stalls": stalls,
+        "rejected_samples": dict(sorted(rejected.items())), "invalid_episodes": invalid_episodes,
         "eef_samples": len(eef), "hand_samples": len(hand),
     }
     return {**out, "status": status, "damage": list(rec.damage), "session": session,
@@ -258,6 +268,11 @@ def _text(files: list[dict], rows: list[dict], fields: dict[str, tuple] | None =
                        f"over {s['f_threshold_n']:g} N for {st['time_over_threshold_s']:.3f} s, "
                        f"safety events {st['safety_events'] or 'none'}, "
                        f"loop stalls {st['loop_stalls']}")
+            rej = st.get("rejected_samples")
+            if rej and any(rej.values()):
+                out.append("  rejected samples (INVALID_INPUT): " + ", ".join(
+                    f"{role} {n}" for role, n in rej.items()) +
+                    f" in {st['invalid_episodes']} episode{'s' * (st['invalid_episodes'] != 1)}")
         if not f["trials"] and f["status"] != "unreadable":
             out.append("  no trial result recorded (the trial did not finish in this file)")
     if rows:

@@ -399,6 +399,8 @@ class StatusView:
     recording_bytes: int = 0
     names: tuple[tuple[str, str], ...] = ()
     """Role -> the source's declared display name."""
+    rejected: tuple[tuple[str, int], ...] = ()
+    """Samples the engine rejected per source role (INVALID_INPUT), roles with any."""
 
     @classmethod
     def from_snapshot(cls, snap: Snapshot) -> StatusView:
@@ -408,7 +410,8 @@ class StatusView:
                          else s.age_s, s.drops, s.connected, s.error, s.note)
             for s in snap.sources)
         return cls(sources, round(snap.tick_p99_us), snap.deadline_misses, snap.ticks,
-                   snap.recording, snap.recording_bytes // 1024 * 1024, snap.source_names)
+                   snap.recording, snap.recording_bytes // 1024 * 1024, snap.source_names,
+                   snap.rejected)
 
 
 def source_is_bad(s: SourceHealth) -> bool:
@@ -427,8 +430,10 @@ def format_bytes(n: int) -> str:
 
 
 def render_status(view: StatusView, width: int = 50) -> Text:
-    """One row per source (red when disconnected or stale), engine timing, recording."""
+    """One row per source (red when disconnected or stale; the samples the engine
+    rejected after its link), engine timing, recording."""
     text = Text()
+    rejected = dict(view.rejected)
     text.append(f"{'source':<10}{'rate':>7}{'age':>9}{'drops':>7}  link\n", style="bold dim")
     if not view.sources:
         text.append("no sources yet\n", style="dim")
@@ -441,6 +446,8 @@ def render_status(view: StatusView, width: int = 50) -> Text:
             link = "STALE"
         if s.name in names:
             link = f"{link} · {names[s.name]}"
+        if rejected.get(s.name):
+            link = f"{link}, {rejected[s.name]} rejected"
         if s.error:
             link = f"{link}: {s.error}"
         elif s.note:
