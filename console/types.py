@@ -350,6 +350,8 @@ class SourceHealth:
         name: role name in the profile. rate_hz: measured sample rate.
         age_s: age of the newest sample (s), inf when none. drops: samples lost or rejected.
         connected: device / peer reachable. error: last problem ("" when none).
+        status: what the source reports when nothing is wrong (peer's version, device
+            state, notes for the operator; "" when nothing).
     """
 
     name: str
@@ -358,6 +360,7 @@ class SourceHealth:
     drops: int = 0
     connected: bool = True
     error: str = ""
+    status: str = ""
 
 
 @frozen

@@ -204,12 +204,12 @@ def test_leap_ws_refuses_another_host_before_connecting_unless_allowed():
 
 def test_profile_check_names_the_url_and_allow_remote(tmp_path: Path):
     text = (ROOT / "profiles" / "hybrid.toml").read_text()
-    assert 'url = "ws://127.0.0.1:6437"' in text
+    assert 'url = "ws://127.0.0.1:6437/v6.json"' in text
     remote = tmp_path / "remote.toml"
     remote.write_text(text.replace("ws://127.0.0.1:6437", "ws://192.0.2.7:6437"))
     allowed = tmp_path / "allowed.toml"
-    allowed.write_text(text.replace('url = "ws://127.0.0.1:6437"',
-                                    'url = "ws://192.0.2.7:6437"\nallow_remote = true'))
+    allowed.write_text(text.replace('url = "ws://127.0.0.1:6437/v6.json"',
+                                    'url = "ws://192.0.2.7:6437/v6.json"\nallow_remote = true'))
 
     def check(path: Path) -> subprocess.CompletedProcess:
         return subprocess.run([sys.executable, "-m", "console.cli", "profile", "check",
@@ -219,8 +219,8 @@ def test_profile_check_names_the_url_and_allow_remote(tmp_path: Path):
     run = check(remote)
     assert run.returncode == 2, run
     line = next(x for x in run.stderr.splitlines() + run.stdout.splitlines() if "url" in x)
-    lineno = text.splitlines().index('url = "ws://127.0.0.1:6437"') + 1
-    assert line == (f"{remote}:{lineno}: input.hand.url: 'ws://192.0.2.7:6437': host "
+    lineno = text.splitlines().index('url = "ws://127.0.0.1:6437/v6.json"') + 1
+    assert line == (f"{remote}:{lineno}: input.hand.url: 'ws://192.0.2.7:6437/v6.json': host "
                     "'192.0.2.7' is not this machine (loopback); hand tracking from another "
                     "host needs allow_remote = true"), line
     ok = check(allowed)

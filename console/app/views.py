@@ -118,9 +118,13 @@ def render_gesture(view: GestureView, width: int = 40) -> Text:
     if g is None:
         text.append("no gesture source in this profile", style="dim")
         return text
-    if g.label == 0:
+    if g.label == 0 and not math.isfinite(g.log_likelihood):
+        text.append(g.name or "rejected", style="bold yellow")
+    elif g.label == 0:
         text.append("rejected", style="bold yellow")
         text.append(f"   LL {g.log_likelihood:.1f} < p0 {g.p0:.1f} nats", style="dim")
+        if g.name:  # why nothing is accepted, e.g. the model does not fit this hand
+            text.append(f"\n{g.name}", style="yellow")
     else:
         text.append(f"{g.label} ", style="bold")
         text.append(g.name or "?", style="bold cyan")
@@ -477,7 +481,8 @@ class StatusView:
         """The status panel's view of ``snap`` (rates to 1 Hz, ages to 1 ms, sizes to 1 kB)."""
         sources = tuple(
             SourceHealth(s.name, round(s.rate_hz), round(s.age_s, 3) if math.isfinite(s.age_s)
-                         else s.age_s, s.drops, s.connected, s.error) for s in snap.sources)
+                         else s.age_s, s.drops, s.connected, s.error, s.status)
+            for s in snap.sources)
         return cls(sources, round(snap.tick_p99_us), snap.deadline_misses, snap.ticks,
                    snap.recording, snap.recording_bytes // 1024 * 1024)
 
@@ -511,6 +516,8 @@ def render_status(view: StatusView, width: int = 50) -> Text:
             link = "STALE"
         if s.error:
             link = f"{link}: {s.error}"
+        if s.status:
+            link = f"{link} · {s.status}"
         row = Text(f"{s.name[:9]:<10}{s.rate_hz:>4.0f} Hz{age:>9}{s.drops:>7}  {link}",
                    style="bold white on red" if bad else "")
         row.truncate(max(width, 20), overflow="ellipsis")

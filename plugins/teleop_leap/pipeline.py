@@ -19,7 +19,9 @@ key                 shape    meaning
 is lost the sample ages and the governor reports STALE_INPUT; after ``stop_on_loss_s``
 without a right hand the source emits STOP once, so the operator must engage (START)
 again after reacquiring. ``events`` carry the debounced gesture events; ``gesture`` the
-``GestureReading`` of the newest frame.
+``GestureReading`` of the newest frame: when the left hand is tracked without finger
+joints, label 0 named ``NO_FINGER_DATA``; when every gesture of a tracked left hand has
+been rejected for ``REJECTED_HINT_S``, label 0 named ``ENROLL_HINT`` until one is accepted.
 
 Debouncing: a label acts after it has been the classifier's label for
 ``debounce_frames`` consecutive frames, once per run of that label; 0 (rejected) never
@@ -29,6 +31,8 @@ or the left hand is lost.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -51,6 +55,14 @@ GESTURE_EVENTS: dict[int, ModeEvent] = {
     Gesture.ROTATION: ModeEvent.ROTATION,
 }
 """Gesture id (Table 1) -> the mode event it triggers."""
+NO_FINGER_DATA = "no finger data"
+"""The gesture reading's name while the left hand comes without usable finger joints."""
+REJECTED_HINT_S = 10.0
+"""Every gesture of a tracked left hand rejected this long (s): the model does not fit
+this operator's hand, and the reading says so (``ENROLL_HINT``)."""
+ENROLL_HINT = ("every gesture rejected for 10 s: record your own with "
+               "`teleop gestures enroll --profile PROFILE`")
+"""The gesture reading's name after ``REJECTED_HINT_S`` of rejections."""
 HELD_RELEASE: dict[int, ModeEvent] = {Gesture.SINGLE_AXIS: ModeEvent.SINGLE_AXIS_RELEASED}
 """Held gestures and the event their release triggers."""
 EVENT_GESTURES: dict[ModeEvent, int] = {v: k for k, v in GESTURE_EVENTS.items()}
@@ -136,6 +148,7 @@ class HandPipeline:
         self.lost_since: int | None = None
         self.stopped_for_loss = False
         self.left_seen = False
+        self.rejected_since: int | None = None
         self.frames = 0
         self.event_log: list[tuple[int, ModeEvent]] = []
 
@@ -143,6 +156,11 @@ class HandPipeline:
         """No motion acquired yet: samples are stale from ``t_ns`` on."""
         self.right_ns = None
         self.lost_since = t_ns
+
+    def rejected_for(self, t_ns: int) -> float:
+        """How long every gesture of the tracked left hand has been rejected (s), 0 when
+        the newest was accepted or the hand is not tracked with fingers."""
+        return 0.0 if self.rejected_since is None else (t_ns - self.rejected_since) * 1e-9
 
     def process(self, t_ns: int, frame: HandFrame,
                 extra: dict[str, np.ndarray] | None = None) -> Sample:
@@ -156,7 +174,12 @@ class HandPipeline:
             angles = bending_angles(left.joints)
             label, ll = self.classifier.classify(angles)
             events += self.debouncer.update(label)
-            reading = GestureReading(label, self.classifier.name(label), ll,
+            if label:
+                self.rejected_since = None
+            elif self.rejected_since is None:
+                self.rejected_since = t_ns
+            reading = GestureReading(label, ENROLL_HINT if self.rejected_for(t_ns) >=
+                                     REJECTED_HINT_S else self.classifier.name(label), ll,
                                      float(self.classifier.p0),
                                      self.debouncer.count if label else 0,
                                      self.debouncer.frames)
@@ -167,7 +190,11 @@ class HandPipeline:
             if self.left_seen:
                 events += self.debouncer.lost()
             self.left_seen = False
+            self.rejected_since = None
             values["left_present"] = np.array(0.0)
+            if left is not None:
+                reading = GestureReading(0, NO_FINGER_DATA, math.nan,
+                                         float(self.classifier.p0), 0, self.debouncer.frames)
         right = frame.right
         if right is not None:
             self.right_ns = t_ns

@@ -1,8 +1,11 @@
 """The Leap tracking service's WebSocket JSON protocol v6, and the hand frames we use.
 
-The service (``ws://127.0.0.1:6437``; the Ultraleap tracking WebSocket bridge serves the
-same protocol for Gemini) first sends ``{"serviceVersion": "...", "version": 6}``, then
-one JSON object per tracking frame::
+The service serves protocol v6 on ``ws://127.0.0.1:6437/v6.json`` (``DEFAULT_URL``; the
+Leap service serves v1 on ``/``, Ultraleap's WebSocket bridge for Gemini closes any path
+but ``/v6.json``). It first sends ``{"serviceVersion": "...", "version": 6}``, device
+events ``{"event": {"type": "deviceEvent", "state": {"attached": true, "streaming": true,
+"id": "...", "type": "..."}}}`` (older services: ``{"event": {"type": "deviceConnect",
+"state": true}}``) whenever a device changes, and one JSON object per tracking frame::
 
     {"id": 4711, "timestamp": 123456789, "currentFrameRate": 110.0,
      "hands": [{"id": 7, "type": "left" | "right", "palmPosition": [x, y, z],
@@ -15,6 +18,9 @@ Positions are millimetres in the sensor frame ``L`` (x right, y up, z toward the
 ``timestamp`` microseconds; we convert to metres here, at the edge. ``palmNormal`` points
 out of the palm, ``direction`` from the palm toward the fingers. The palm orientation
 ``R_LH`` has columns ``x_H = direction``, ``y_H = z_H × x_H``, ``z_H = palmNormal``.
+
+Finger data is optional: early v6 services send no ``carpPosition``/``btipPosition``, some
+pointables carry no ``type``; such a hand keeps its palm and has ``joints = None``.
 """
 
 from __future__ import annotations
@@ -24,6 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+PROTOCOL_VERSION = 6
+DEFAULT_URL = "ws://127.0.0.1:6437/v6.json"
 BONE_KEYS = ("carpPosition", "mcpPosition", "pipPosition", "dipPosition", "btipPosition")
 MM = 1e-3
 UNIT_TOL = 1e-3
@@ -46,12 +54,15 @@ class Hand:
         joints: ``(5, 5, 3)`` finger joints in ``L`` (m), thumb..pinky, ``carp..btip``;
             None when the frame carried no pointables for the hand.
         confidence: the service's tracking confidence 0..1.
+        fingers: why ``joints`` is None ("" when it is not), e.g. "finger 0: missing
+            'carpPosition'".
     """
 
     palm: np.ndarray
     rotation: np.ndarray
     joints: np.ndarray | None
     confidence: float = 1.0
+    fingers: str = ""
 
 
 @dataclass(frozen=True)
@@ -97,6 +108,21 @@ def rotation_from(direction: np.ndarray, normal: np.ndarray, where: str = "hand"
     return np.column_stack([x, np.cross(z, x), z])
 
 
+def _joints(fingers: dict[int, dict]) -> tuple[np.ndarray | None, str]:
+    """``(5, 5, 3)`` joints (m) from one hand's pointables by type, or None and why not."""
+    if len(fingers) < 5:
+        missing = [t for t in range(5) if t not in fingers]
+        return None, f"no pointable of type {missing[0]}"
+    joints = np.empty((5, 5, 3))
+    try:
+        for t in range(5):
+            for b, key in enumerate(BONE_KEYS):
+                joints[t, b] = _vec(fingers[t], key, f"finger {t}") * MM
+    except FrameError as exc:
+        return None, str(exc)
+    return joints, ""
+
+
 def parse_frame(obj: dict) -> HandFrame:
     """A v6 tracking frame (decoded JSON) -> ``HandFrame`` in SI units.
 
@@ -112,9 +138,13 @@ def parse_frame(obj: dict) -> HandFrame:
     if not isinstance(pointables, list):
         raise FrameError("frame: 'pointables' is not a list")
     by_hand: dict[object, dict[int, dict]] = {}
+    untyped: set[object] = set()
     for p in pointables:
-        if isinstance(p, dict) and "handId" in p and p.get("type") in (0, 1, 2, 3, 4):
-            by_hand.setdefault(p["handId"], {})[int(p["type"])] = p
+        if isinstance(p, dict) and "handId" in p:
+            if p.get("type") in (0, 1, 2, 3, 4):
+                by_hand.setdefault(p["handId"], {})[int(p["type"])] = p
+            else:
+                untyped.add(p["handId"])
     out: dict[str, Hand] = {}
     for i, h in enumerate(hands_raw):
         if not isinstance(h, dict):
@@ -125,28 +155,68 @@ def parse_frame(obj: dict) -> HandFrame:
         where = f"hands[{i}] ({side})"
         palm = _vec(h, "palmPosition", where) * MM
         rot = rotation_from(_vec(h, "direction", where), _vec(h, "palmNormal", where), where)
-        fingers = by_hand.get(h.get("id"), {})
-        joints = None
-        if len(fingers) == 5:
-            joints = np.empty((5, 5, 3))
-            for t in range(5):
-                for b, key in enumerate(BONE_KEYS):
-                    joints[t, b] = _vec(fingers[t], key, f"{where} finger {t}") * MM
-        conf = float(h.get("confidence", 1.0))
+        joints, why = _joints(by_hand.get(h.get("id"), {}))
+        if joints is None and h.get("id") in untyped:
+            why = "pointables without a finger 'type'"
+        try:
+            conf = float(h.get("confidence", 1.0))
+        except (TypeError, ValueError) as exc:
+            raise FrameError(f"{where}: 'confidence' is not a number") from exc
         if side not in out:  # the service reports at most one of each; keep the first
-            out[side] = Hand(palm, rot, joints, conf if np.isfinite(conf) else 0.0)
+            out[side] = Hand(palm, rot, joints, conf if np.isfinite(conf) else 0.0, why)
     return HandFrame(int(obj.get("id", 0)), int(obj.get("timestamp", 0)),
                      out.get("left"), out.get("right"))
 
 
-def parse_message(text: str | bytes) -> HandFrame | None:
-    """One WebSocket message -> a frame, or None for the version/handshake message."""
+@dataclass(frozen=True)
+class ServiceVersion:
+    """The service's first message: its protocol ``version`` (None when not an integer)
+    and its software version (``serviceVersion``, "" when absent)."""
+
+    version: int | None
+    service: str = ""
+
+
+@dataclass(frozen=True)
+class DeviceState:
+    """A device event: the device is plugged in (``attached``) and sends images
+    (``streaming``); ``device`` names it ("" when the event does not)."""
+
+    attached: bool
+    streaming: bool
+    device: str = ""
+
+    def name(self) -> str:
+        """"device" and its name, for status lines."""
+        return f"device {self.device}" if self.device else "device"
+
+
+def _device(event: dict) -> DeviceState:
+    kind, state = event.get("type"), event.get("state")
+    if kind == "deviceConnect":  # services before 1.2: a bare flag
+        return DeviceState(bool(state), bool(state))
+    if kind == "deviceEvent" and isinstance(state, dict):
+        name = " ".join(str(state[k]) for k in ("type", "id") if state.get(k))
+        return DeviceState(bool(state.get("attached")), bool(state.get("streaming")), name)
+    raise FrameError(f"event: unknown type {kind!r} or state {state!r}")
+
+
+def parse_message(text: str | bytes) -> HandFrame | ServiceVersion | DeviceState:
+    """One WebSocket message -> a frame, the version message or a device event.
+
+    Raises:
+        FrameError: not JSON, or a frame or event that cannot be used.
+    """
     try:
         obj = json.loads(text)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise FrameError(f"message is not JSON ({exc})") from exc
     if isinstance(obj, dict) and "version" in obj and "hands" not in obj:
-        return None
+        v = obj.get("version")
+        return ServiceVersion(v if isinstance(v, int) and not isinstance(v, bool) else None,
+                              str(obj.get("serviceVersion", "")))
+    if isinstance(obj, dict) and isinstance(obj.get("event"), dict):
+        return _device(obj["event"])
     return parse_frame(obj)
 
 

@@ -34,8 +34,16 @@ from console import (
 )
 from teleop_leap.gestures import GestureClassifier
 from teleop_leap.operator import OperatorParams, Seen, SimOperator
-from teleop_leap.pipeline import HANDS_BOUNDS, HandPipeline
-from teleop_leap.protocol import FrameError, HandFrame, parse_message
+from teleop_leap.pipeline import ENROLL_HINT, HANDS_BOUNDS, REJECTED_HINT_S, HandPipeline
+from teleop_leap.protocol import (
+    DEFAULT_URL,
+    PROTOCOL_VERSION,
+    DeviceState,
+    FrameError,
+    HandFrame,
+    ServiceVersion,
+    parse_message,
+)
 from teleop_leap.training import load_model
 
 _COMMON = (
@@ -74,6 +82,29 @@ def url_problem(url: str, allow_remote: bool) -> str:
             "another host needs allow_remote = true")
 
 
+MIN_CONFIDENCE = 0.5
+"""Default ``min_confidence``: Ultraleap gives no number (see docs/decisions.md)."""
+
+
+def version_problem(url: str, got: ServiceVersion) -> str:
+    """The one line saying that the service at ``url`` speaks another protocol version."""
+    said = f"v{got.version}" if got.version is not None else "an unknown version"
+    line = f"{url}: the service speaks protocol {said}, leap-ws reads v{PROTOCOL_VERSION}"
+    if got.version == 1 and urlsplit(url).path in ("", "/"):
+        line += " (the Leap service serves v1 on '/': use the path /v6.json)"
+    return line
+
+
+def closed_problem(url: str, exc: Exception) -> str:
+    """The line for a connection the service closed before its version message."""
+    rcvd = getattr(exc, "rcvd", None)
+    code = f"code {rcvd.code}" if rcvd is not None else "no close code"
+    line = f"{url}: the service closed the connection ({code}) before its version message"
+    if urlsplit(url).path != "/v6.json":
+        line += "; Ultraleap's WebSocket bridge serves only the path /v6.json"
+    return line
+
+
 def _model_bytes(clf: GestureClassifier) -> bytes:
     with tempfile.TemporaryDirectory() as d:
         return clf.save(Path(d) / "model.npz", **clf.meta).read_bytes()
@@ -94,7 +125,6 @@ class _HandsSource(InputSource):
         self._first_ns: int | None = None
         self._last_ns: int | None = None
         self._drops = 0
-        self._error = ""
 
     def _note(self, now_ns: int) -> None:
         self._count += 1
@@ -233,13 +263,22 @@ class LeapWsSource(_HandsSource):
     blocks: it takes the newest frame, if any arrived since the last call. While the
     stream is silent (service gone) ``read`` reports hand-less frames, so the sample ages
     (STALE_INPUT) and after ``stop_on_loss_s`` a STOP requires re-engaging.
+
+    The service's first message must name protocol v6 (otherwise the connection closes
+    with one line naming both versions, and is retried); device events set the device
+    state shown in ``health``; ``bad_frames`` counts the messages that could not be used
+    (``health().drops`` adds the frames a newer one replaced before ``read``). Hands whose
+    ``confidence`` is below ``min_confidence`` are dropped from the frame.
     """
 
     name = "leap-ws"
     description = "Leap / Ultraleap tracking service WebSocket, JSON protocol v6"
     options = (
         *_COMMON,
-        Option("url", "str", "ws://127.0.0.1:6437", "the tracking service's WebSocket URL"),
+        Option("url", "str", DEFAULT_URL, "the tracking service's WebSocket URL (v6 is "
+               "served on the path /v6.json)"),
+        Option("min_confidence", "float", MIN_CONFIDENCE, "a hand whose tracking confidence "
+               "is below this is not used (0..1)", min=0.0, max=1.0),
         Option("reconnect_s", "float", 1.0, "wait between connection attempts (s)",
                min=0.01, max=60.0),
         Option("silence_s", "float", 0.1, "no message for this long = no hands (s)",
@@ -265,8 +304,15 @@ class LeapWsSource(_HandsSource):
         self._newest: HandFrame | None = None
         self._received = 0
         self._taken = 0
-        self._bad = 0
+        self.bad_frames = 0
         self._connected = False
+        self._service: ServiceVersion | None = None
+        self._device: DeviceState | None = None
+        self._conn_error = ""  # connecting, the version check: cleared by a good handshake
+        self._refused = False  # the service spoke another version
+        self._hello = False
+        self._frame_error = ""  # the last bad frame: cleared by a good frame
+        self._confidence_note = ""
         self._stop = threading.Event()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._last_frame_mono = time.monotonic()
@@ -299,13 +345,18 @@ class LeapWsSource(_HandsSource):
 
     async def _client(self) -> None:
         from websockets.asyncio.client import connect
+        from websockets.exceptions import ConnectionClosed
 
+        url = self.opts["url"]
         while not self._stop.is_set():
+            self._device = None
+            self._hello = False  # this connection's version message
             try:
-                async with connect(self.opts["url"], open_timeout=2.0, max_size=2 ** 22,
+                async with connect(url, open_timeout=2.0, max_size=2 ** 22,
                                    ping_interval=None) as ws:
                     self._connected = True
-                    self._error = ""
+                    if not self._refused:
+                        self._conn_error = ""
                     await ws.send(json.dumps({"background": True}))
                     await ws.send(json.dumps({"focused": True}))
                     while not self._stop.is_set():
@@ -313,27 +364,44 @@ class LeapWsSource(_HandsSource):
                             msg = await asyncio.wait_for(ws.recv(), timeout=0.1)
                         except TimeoutError:
                             continue
-                        self._handle(msg)
-            except Exception as exc:  # refused, closed, reset: say so and retry
-                self._error = f"{self.opts['url']}: {type(exc).__name__}: {exc}"[:200]
+                        if not self._handle(msg):
+                            break  # another protocol version: retry, it may be restarted
+            except ConnectionClosed as exc:
+                self._conn_error = (f"{url}: the service closed the connection ({exc})"
+                                    if self._hello else closed_problem(url, exc))[:300]
+                self._service = None
+            except Exception as exc:  # refused, reset: say so and retry
+                self._conn_error = f"{url}: {type(exc).__name__}: {exc}"[:300]
+                self._service = None
             self._connected = False
             t_end = time.monotonic() + float(self.opts["reconnect_s"])
             while not self._stop.is_set() and time.monotonic() < t_end:
                 await asyncio.sleep(0.02)
 
-    def _handle(self, msg: str | bytes) -> None:
+    def _handle(self, msg: str | bytes) -> bool:
+        """Take one message; False when the connection must close (another version)."""
         try:
-            frame = parse_message(msg)
+            got = parse_message(msg)
         except FrameError as exc:
             with self._lock:
-                self._bad += 1
-            self._error = f"bad frame: {exc}"[:200]
-            return
-        if frame is None:  # the service's version message: nothing to take
-            return
+                self.bad_frames += 1
+            self._frame_error = f"bad frame: {exc}"[:200]
+            return True
+        if isinstance(got, ServiceVersion):
+            self._service, self._hello = got, True
+            self._refused = got.version != PROTOCOL_VERSION
+            self._conn_error = version_problem(self.opts["url"], got) if self._refused else ""
+            return not self._refused
+        if isinstance(got, DeviceState):
+            self._device = got
+            return True
+        self._frame_error = ""
+        if not self._refused:
+            self._conn_error = ""
         with self._lock:
-            self._newest = frame
+            self._newest = got
             self._received += 1
+        return True
 
     # ---------------------------------------------------------------- engine side
     def read(self, now_ns: int) -> Sample | None:
@@ -346,17 +414,60 @@ class LeapWsSource(_HandsSource):
             self._taken += 1
             self._last_frame_mono = now
             self._note(now_ns)
-            return self.pipeline.process(now_ns, frame)
+            return self.pipeline.process(now_ns, self._confident(frame))
         if now - self._last_frame_mono > float(self.opts["silence_s"]):
             # the stream is silent: that is a frame without hands, at most every silence_s
             self._last_frame_mono = now - float(self.opts["silence_s"]) * 0.5
             return self.pipeline.process(now_ns, HandFrame(0, 0, None, None))
         return None
 
+    def _confident(self, frame: HandFrame) -> HandFrame:
+        """``frame`` without the hands below ``min_confidence`` (noted for ``health``)."""
+        low = float(self.opts["min_confidence"])
+        hands, notes = {}, []
+        for side in ("left", "right"):
+            hand = getattr(frame, side)
+            if hand is not None and hand.confidence < low:
+                notes.append(f"{side} hand confidence {hand.confidence:.2f} < min_confidence "
+                             f"{low:.2f}: not used")
+                hand = None
+            hands[side] = hand
+        self._confidence_note = "; ".join(notes)
+        if not notes:
+            return frame
+        return HandFrame(frame.frame_id, frame.timestamp_us, hands["left"], hands["right"])
+
+    def _device_problem(self) -> str:
+        dev = self._device
+        if dev is None or (dev.attached and dev.streaming):
+            return ""
+        if not dev.attached:
+            return "the tracking service reports no device attached"
+        return f"{dev.name()} attached, not streaming"
+
+    def _status(self, now_ns: int) -> str:
+        parts = []
+        if self._service is not None:
+            parts.append(f"service v{self._service.version} {self._service.service}".strip())
+        elif self._connected:
+            parts.append("no version message yet")
+        dev = self._device
+        if dev is not None and dev.attached and dev.streaming:
+            parts.append(f"{dev.name()} attached, streaming")
+        if self._confidence_note:
+            parts.append(self._confidence_note)
+        if self.pipeline.rejected_for(now_ns) >= REJECTED_HINT_S:
+            parts.append(ENROLL_HINT)
+        return "; ".join(parts)
+
     def health(self, now_ns: int) -> SourceHealth:
+        """Errors: the connection or version check, the device, the last bad frame (until
+        a good one arrives); status: service version, device, confidence, enrollment."""
         if getattr(self, "_thread", None) is None:
             return SourceHealth(self.context.role, 0.0, float("inf"), 0, False, "not open")
         age = float("inf") if self._last_ns is None else (now_ns - self._last_ns) * 1e-9
-        drops = max(0, self._received - self._taken) + self._bad
-        return SourceHealth(self.context.role, self._rate(), age, drops, self._connected,
-                            self._error)
+        drops = max(0, self._received - self._taken) + self.bad_frames
+        error = self._conn_error or self._device_problem() or self._frame_error
+        return SourceHealth(self.context.role, self._rate(), age, drops,
+                            self._connected and not self._refused, error,
+                            self._status(now_ns))
