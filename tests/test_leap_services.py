@@ -469,14 +469,22 @@ def test_a_hand_the_model_rejects_for_10_s_names_enroll():
             after = _until(src, lambda got: bool(got) and got[-1].gesture is not None and
                            got[-1].gesture.label == 1, clock=fast)
             h2 = src.health(fast())
+            # the model fits this hand now: a long rejected stretch (a rest) is no sign
+            service.frames(frame(left_flex=odd))
+            t_odd = fast()
+            again = _until(src, lambda got: fast() - t_odd > (REJECTED_HINT_S + 2) * 1e9,
+                           clock=fast)
         finally:
             src.close()
     finally:
         service.close()
-    early = [s for s in early if s.gesture is not None]  # (before the first frame: none)
-    assert early and all(s.gesture.label == 0 and s.gesture.name == "" for s in early)
-    assert rest[-1].gesture.label == 0 and rest[-1].gesture.name == ENROLL_HINT
-    assert (rest[-1].t_ns - early[0].t_ns) * 1e-9 >= REJECTED_HINT_S  # not before 10 s
+    seen = [(s.t_ns, s.gesture) for s in early + rest if s.gesture is not None]
+    t_first = seen[0][0]  # (engine time of the first frame with the left hand)
+    assert all(g.label == 0 for _, g in seen)
+    assert any(g.name == "" for _, g in seen)  # plain rejections first,
+    assert all((t - t_first) * 1e-9 >= REJECTED_HINT_S  # the hint not before 10 s
+               for t, g in seen if g.name == ENROLL_HINT)
+    assert seen[-1][1].name == ENROLL_HINT
     assert "`teleop gestures enroll --profile PROFILE`" in ENROLL_HINT
     assert h.status == f"service v6 5.17.1; {ENROLL_HINT}" and h.error == ""
     assert row.endswith(" · " + h.status), row  # (STALE: 20× engine time, 110 Hz frames)
@@ -488,3 +496,5 @@ def test_a_hand_the_model_rejects_for_10_s_names_enroll():
     assert parser.parse_args(["enroll", "--profile", "PROFILE"]).gestures_command == "enroll"
     assert after[-1].gesture.label == 1 and after[-1].gesture.name == "task start"
     assert h2.status == "service v6 5.17.1"
+    readings = [s.gesture for s in again if s.gesture is not None]
+    assert readings[-1].label == 0 and all(g.name != ENROLL_HINT for g in readings)

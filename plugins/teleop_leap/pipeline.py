@@ -20,8 +20,9 @@ is lost the sample ages and the governor reports STALE_INPUT; after ``stop_on_lo
 without a right hand the source emits STOP once, so the operator must engage (START)
 again after reacquiring. ``events`` carry the debounced gesture events; ``gesture`` the
 ``GestureReading`` of the newest frame: when the left hand is tracked without finger
-joints, label 0 named ``NO_FINGER_DATA``; when every gesture of a tracked left hand has
-been rejected for ``REJECTED_HINT_S``, label 0 named ``ENROLL_HINT`` until one is accepted.
+joints, label 0 named ``NO_FINGER_DATA``; when a tracked left hand has had every frame
+rejected for ``REJECTED_HINT_S`` and none was ever accepted, label 0 named ``ENROLL_HINT``
+until one is.
 
 Debouncing: a label acts after it has been the classifier's label for
 ``debounce_frames`` consecutive frames, once per run of that label; 0 (rejected) never
@@ -58,8 +59,8 @@ GESTURE_EVENTS: dict[int, ModeEvent] = {
 NO_FINGER_DATA = "no finger data"
 """The gesture reading's name while the left hand comes without usable finger joints."""
 REJECTED_HINT_S = 10.0
-"""Every gesture of a tracked left hand rejected this long (s): the model does not fit
-this operator's hand, and the reading says so (``ENROLL_HINT``)."""
+"""Every frame of a tracked left hand rejected this long (s), none ever accepted: the model
+does not fit this operator's hand, and the reading says so (``ENROLL_HINT``)."""
 ENROLL_HINT = ("every gesture rejected for 10 s: record your own with "
                "`teleop gestures enroll --profile PROFILE`")
 """The gesture reading's name after ``REJECTED_HINT_S`` of rejections."""
@@ -149,6 +150,7 @@ class HandPipeline:
         self.stopped_for_loss = False
         self.left_seen = False
         self.rejected_since: int | None = None
+        self.accepted = False  # the model accepted a frame of this hand
         self.frames = 0
         self.event_log: list[tuple[int, ModeEvent]] = []
 
@@ -158,9 +160,12 @@ class HandPipeline:
         self.lost_since = t_ns
 
     def rejected_for(self, t_ns: int) -> float:
-        """How long every gesture of the tracked left hand has been rejected (s), 0 when
-        the newest was accepted or the hand is not tracked with fingers."""
-        return 0.0 if self.rejected_since is None else (t_ns - self.rejected_since) * 1e-9
+        """How long the tracked left hand has had every frame rejected (s); 0 once any
+        frame was accepted (the model fits this hand: a rest pose is rejected too), or
+        while the hand is not tracked with fingers."""
+        if self.accepted or self.rejected_since is None:
+            return 0.0
+        return (t_ns - self.rejected_since) * 1e-9
 
     def process(self, t_ns: int, frame: HandFrame,
                 extra: dict[str, np.ndarray] | None = None) -> Sample:
@@ -175,7 +180,7 @@ class HandPipeline:
             label, ll = self.classifier.classify(angles)
             events += self.debouncer.update(label)
             if label:
-                self.rejected_since = None
+                self.rejected_since, self.accepted = None, True
             elif self.rejected_since is None:
                 self.rejected_since = t_ns
             reading = GestureReading(label, ENROLL_HINT if self.rejected_for(t_ns) >=
