@@ -27,7 +27,16 @@ from teleop_leap.features import bending_angles
 from teleop_leap.hand import NOMINAL, PALM_DOWN, forward, hand_shape
 from teleop_leap.mapper import IncrementalMapper
 from teleop_leap.pipeline import ENROLL_HINT, NO_FINGER_DATA, REJECTED_HINT_S
-from teleop_leap.protocol import DEFAULT_URL, frame_json, hand_json
+from teleop_leap.protocol import (
+    DEFAULT_URL,
+    DeviceState,
+    FrameError,
+    ServiceVersion,
+    frame_json,
+    hand_json,
+    parse_frame,
+    parse_message,
+)
 from teleop_leap.sources import LeapWsSource
 from teleop_leap.training import load_model
 
@@ -498,3 +507,21 @@ def test_a_hand_the_model_rejects_for_10_s_names_enroll():
     assert h2.status == "service v6 5.17.1"
     readings = [s.gesture for s in again if s.gesture is not None]
     assert readings[-1].label == 0 and all(g.name != ENROLL_HINT for g in readings)
+
+
+def test_messages_parse_as_the_protocol_documents():
+    obj = json.loads(frame(edit=_strip_bones))
+    f = parse_frame(obj)
+    np.testing.assert_allclose(f.right.palm, RIGHT_PALM, atol=1e-12)
+    assert f.left.joints is None and f.left.fingers == "finger 0: missing 'carpPosition'"
+    f = parse_frame(json.loads(frame(edit=_strip_types)))
+    assert f.right.joints is None and f.right.fingers == "pointables without a finger 'type'"
+    assert parse_frame(json.loads(frame())).left.fingers == ""
+    assert parse_message(V6_HELLO) == ServiceVersion(6, "5.17.1")
+    assert parse_message('{"version": 1}') == ServiceVersion(1, "")
+    assert parse_message(device_event(True, False)) == DeviceState(True, False,
+                                                                   "Peripheral LP12345678")
+    assert parse_message('{"event": {"type": "deviceConnect", "state": true}}') == \
+        DeviceState(True, True)
+    with pytest.raises(FrameError, match="event: unknown type 'deviceExploded'"):
+        parse_message('{"event": {"type": "deviceExploded", "state": 1}}')
