@@ -37,7 +37,7 @@ from teleop_leap.protocol import (
     parse_frame,
     parse_message,
 )
-from teleop_leap.sources import LeapWsSource
+from teleop_leap.sources import LeapSimSource, LeapWsSource
 from teleop_leap.training import load_model
 
 from console import Mode, PluginContext, RobotState
@@ -525,3 +525,15 @@ def test_messages_parse_as_the_protocol_documents():
         DeviceState(True, True)
     with pytest.raises(FrameError, match="event: unknown type 'deviceExploded'"):
         parse_message('{"event": {"type": "deviceExploded", "state": 1}}')
+
+
+def test_simulated_hands_never_name_enroll():
+    """The shipped model was trained on simulated hands: a simulated operator idling (no
+    gesture, every frame rejected) for 12 s gets no enrollment hint."""
+    src = LeapSimSource({"behaviour": "idle"}, PluginContext(role="hand", seed=3))
+    src.open()
+    period = int(1e9 / 110)
+    readings = [s.gesture for k in range(12 * 110)
+                if (s := src.read(k * period)) is not None and s.gesture is not None]
+    assert len(readings) > 1000 and all(g.label == 0 for g in readings)
+    assert all(g.name != ENROLL_HINT for g in readings)

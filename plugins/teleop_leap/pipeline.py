@@ -20,9 +20,9 @@ is lost the sample ages and the governor reports STALE_INPUT; after ``stop_on_lo
 without a right hand the source emits STOP once, so the operator must engage (START)
 again after reacquiring. ``events`` carry the debounced gesture events; ``gesture`` the
 ``GestureReading`` of the newest frame: when the left hand is tracked without finger
-joints, label 0 named ``NO_FINGER_DATA``; when a tracked left hand has had every frame
-rejected for ``REJECTED_HINT_S`` and none was ever accepted, label 0 named ``ENROLL_HINT``
-until one is.
+joints, label 0 named ``NO_FINGER_DATA``; with ``hint_after_s`` (``leap-ws``:
+``REJECTED_HINT_S``), when a tracked left hand has had every frame rejected that long and
+none was ever accepted, label 0 named ``ENROLL_HINT`` until one is.
 
 Debouncing: a label acts after it has been the classifier's label for
 ``debounce_frames`` consecutive frames, once per run of that label; 0 (rejected) never
@@ -136,11 +136,16 @@ class HandPipeline:
         stop_on_loss_s: right hand lost this long -> one STOP event (s).
         positioning: the right hand drives motion; False = a gesture-only commander
             (hybrid scheme): samples are stamped now, ``motion=False``, no STOP on loss.
+        hint_after_s: a tracked left hand none of whose frames was ever accepted this long
+            (s) -> the reading is named ``ENROLL_HINT``; None = never (simulated hands,
+            which the shipped model was trained on).
     """
 
     def __init__(self, classifier: GestureClassifier, debounce_frames: int, role: str,
-                 stop_on_loss_s: float = 0.5, positioning: bool = True) -> None:
+                 stop_on_loss_s: float = 0.5, positioning: bool = True,
+                 hint_after_s: float | None = None) -> None:
         self.positioning = positioning
+        self.hint_after_s = hint_after_s
         self.classifier = classifier
         self.debouncer = Debouncer(debounce_frames)
         self.role = role
@@ -159,13 +164,13 @@ class HandPipeline:
         self.right_ns = None
         self.lost_since = t_ns
 
-    def rejected_for(self, t_ns: int) -> float:
-        """How long the tracked left hand has had every frame rejected (s); 0 once any
-        frame was accepted (the model fits this hand: a rest pose is rejected too), or
-        while the hand is not tracked with fingers."""
-        if self.accepted or self.rejected_since is None:
-            return 0.0
-        return (t_ns - self.rejected_since) * 1e-9
+    def hint_due(self, t_ns: int) -> bool:
+        """The tracked left hand has had every frame rejected for ``hint_after_s`` and none
+        was ever accepted (once the model fits this hand, a rest, rejected too, is no sign
+        that it does not)."""
+        if self.hint_after_s is None or self.accepted or self.rejected_since is None:
+            return False
+        return (t_ns - self.rejected_since) * 1e-9 >= self.hint_after_s
 
     def process(self, t_ns: int, frame: HandFrame,
                 extra: dict[str, np.ndarray] | None = None) -> Sample:
@@ -183,8 +188,8 @@ class HandPipeline:
                 self.rejected_since, self.accepted = None, True
             elif self.rejected_since is None:
                 self.rejected_since = t_ns
-            reading = GestureReading(label, ENROLL_HINT if self.rejected_for(t_ns) >=
-                                     REJECTED_HINT_S else self.classifier.name(label), ll,
+            reading = GestureReading(label, ENROLL_HINT if self.hint_due(t_ns) else
+                                     self.classifier.name(label), ll,
                                      float(self.classifier.p0),
                                      self.debouncer.count if label else 0,
                                      self.debouncer.frames)

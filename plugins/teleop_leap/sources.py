@@ -115,12 +115,15 @@ class _HandsSource(InputSource):
 
     kind = "hands"
     bounds = HANDS_BOUNDS
+    hint_after_s: float | None = None
+    """Every gesture rejected this long (s) names enrollment (``HandPipeline``)."""
 
     def _load(self) -> None:
         self.classifier = load_model(self.opts["model"], self.context.user_dir)
         self.pipeline = HandPipeline(self.classifier, int(self.opts["debounce_frames"]),
                                      self.context.role, float(self.opts["stop_on_loss_s"]),
-                                     positioning=bool(self.opts["positioning"]))
+                                     positioning=bool(self.opts["positioning"]),
+                                     hint_after_s=self.hint_after_s)
         self._count = 0
         self._first_ns: int | None = None
         self._last_ns: int | None = None
@@ -273,6 +276,7 @@ class LeapWsSource(_HandsSource):
 
     name = "leap-ws"
     description = "Leap / Ultraleap tracking service WebSocket, JSON protocol v6"
+    hint_after_s = REJECTED_HINT_S
     options = (
         *_COMMON,
         Option("url", "str", DEFAULT_URL, "the tracking service's WebSocket URL (v6 is "
@@ -456,7 +460,7 @@ class LeapWsSource(_HandsSource):
             parts.append(f"{dev.name()} attached, streaming")
         if self._confidence_note:
             parts.append(self._confidence_note)
-        if self.pipeline.rejected_for(now_ns) >= REJECTED_HINT_S:
+        if self.pipeline.hint_due(now_ns):
             parts.append(ENROLL_HINT)
         return "; ".join(parts)
 
