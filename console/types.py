@@ -350,8 +350,8 @@ class SourceHealth:
         name: role name in the profile. rate_hz: measured sample rate.
         age_s: age of the newest sample (s), inf when none. drops: samples lost or rejected.
         connected: device / peer reachable. error: last problem ("" when none).
-        note: what a healthy source adds for the operator (clock quality, device state;
-            "" when none), shown beside its row.
+        note: what a source adds for the operator (service version, device state, clock
+            quality, hints; "" when none), shown beside its row when there is no error.
     """
 
     name: str

@@ -95,7 +95,7 @@ def test_a_healthy_sources_note_is_shown_and_survives_the_snapshot():
     view = views.StatusView.from_snapshot(Snapshot(sources=(ok, failing)))
     assert view.sources[0].note == note
     lines = views.render_status(view, 120).plain.splitlines()
-    assert lines[1].endswith(f"ok  {note}")
+    assert lines[1].endswith(f"ok · {note}")
     assert lines[2].endswith("ok: stamps are +4355.0 s off")   # the error, not the note
 
 

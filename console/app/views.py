@@ -118,9 +118,13 @@ def render_gesture(view: GestureView, width: int = 40) -> Text:
     if g is None:
         text.append("no gesture source in this profile", style="dim")
         return text
-    if g.label == 0:
+    if g.label == 0 and not math.isfinite(g.log_likelihood):
+        text.append(g.name or "rejected", style="bold yellow")
+    elif g.label == 0:
         text.append("rejected", style="bold yellow")
         text.append(f"   LL {g.log_likelihood:.1f} < p0 {g.p0:.1f} nats", style="dim")
+        if g.name:  # why nothing is accepted, e.g. the model does not fit this hand
+            text.append(f"\n{g.name}", style="yellow")
     else:
         text.append(f"{g.label} ", style="bold")
         text.append(g.name or "?", style="bold cyan")
@@ -451,7 +455,7 @@ def render_status(view: StatusView, width: int = 50) -> Text:
         if s.error:
             link = f"{link}: {s.error}"
         elif s.note:
-            link = f"{link}  {s.note}"
+            link = f"{link} · {s.note}"
         row = Text(f"{s.name[:9]:<10}{s.rate_hz:>4.0f} Hz{age:>9}{s.drops:>7}  {link}",
                    style="bold white on red" if bad else "")
         row.truncate(max(width, 20), overflow="ellipsis")
