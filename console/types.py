@@ -11,7 +11,7 @@ from __future__ import annotations
 import enum
 from collections.abc import Callable, Mapping
 from dataclasses import MISSING, dataclass, field, fields
-from typing import Any, TypeVar
+from typing import Any, TypeVar, dataclass_transform
 
 import numpy as np
 
@@ -25,6 +25,7 @@ class _Factory:
         return "<factory>"
 
 
+@dataclass_transform(frozen_default=True)
 def frozen(cls: type[_T]) -> type[_T]:
     """``@dataclass(frozen=True, slots=True)`` with a cheaper ``__init__``.
 
@@ -45,7 +46,7 @@ def frozen(cls: type[_T]) -> type[_T]:
     scope: dict[str, Any] = {"_FACTORY": _Factory()}
     params: list[str] = []
     body: list[str] = []
-    for f in fields(cls):
+    for f in fields(cls):  # type: ignore[arg-type]  # a dataclass from here on
         if f.kw_only or not f.init:
             raise TypeError(f"frozen: {cls.__name__}.{f.name} is keyword-only or init=False")
         scope[f"_set_{f.name}"] = getattr(cls, f.name).__set__
@@ -63,7 +64,7 @@ def frozen(cls: type[_T]) -> type[_T]:
     exec(source, scope)  # as dataclasses itself builds __init__
     init: Callable[..., None] = scope["__init__"]
     init.__qualname__ = f"{cls.__qualname__}.__init__"
-    cls.__init__ = init  # type: ignore[misc]
+    cls.__init__ = init  # type: ignore[method-assign]
     return cls
 
 
