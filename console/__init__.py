@@ -13,6 +13,7 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "console.errors": ("CalibrationError", "ConsoleError", "DeviceError", "EngineError",
                        "PluginError", "ProfileError", "RecordingError"),
+    "console.extras": ("require",),
     "console.hookspecs": ("hookimpl",),
     "console.interfaces": ("FeedbackSink", "InputSource", "Mapper", "Option", "Plugin",
                            "PluginContext", "RobotBackend", "Task"),

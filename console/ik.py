@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from console.extras import require
 from console.kinematics.linalg import is_positive_definite, spd_solve, sym_eigvals
 from console.kinematics.se3 import log_so3
 from console.types import frozen
@@ -295,8 +296,7 @@ class ArmKinematics:
         ``pinocchio.buildModelFromMJCF`` reads the same file MuJoCo simulates; free
         bodies (task objects) are not part of the kinematic tree.
         """
-        import pinocchio as pin
-
+        pin = require("pinocchio", "teleop-console[mujoco]")
         full = pin.buildModelFromMJCF(str(path))
         missing = [j for j in joints if not full.existJointName(j)]
         if missing:

@@ -48,7 +48,16 @@ from pathlib import Path
 
 import numpy as np
 
-from console import DeviceError, InputSource, ModeEvent, Option, Sample, SampleBounds, SourceHealth
+from console import (
+    DeviceError,
+    InputSource,
+    ModeEvent,
+    Option,
+    Sample,
+    SampleBounds,
+    SourceHealth,
+    require,
+)
 from teleop_imu import layouts
 
 CHANNELS = 21
@@ -269,6 +278,7 @@ class ImuLslSource(InputSource):
     def open(self) -> None:
         if any(th.is_alive() for th in self._threads):
             return
+        require("pylsl", "teleop-console[imu]")
         keep_lsl_local()
         self._stop = stop = threading.Event()   # one per opening: old threads keep theirs
         self._threads = [threading.Thread(target=self._run, args=(stop, f), daemon=True,

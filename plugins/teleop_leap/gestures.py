@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from console import ConsoleError
+from console import ConsoleError, require
 
 FORMAT = "teleop-gestures/1"
 
@@ -86,6 +86,7 @@ class GestureClassifier:
         if np.any(labels <= 0):
             raise GestureModelError("gesture labels must be positive (0 means rejected)")
         models = {}
+        require("sklearn", "teleop-console[leap]")
         from threadpoolctl import threadpool_limits  # a scikit-learn dependency
 
         with threadpool_limits(limits=1):  # k-means threads only spin on a shared machine

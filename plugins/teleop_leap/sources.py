@@ -31,6 +31,7 @@ from console import (
     Sample,
     SourceHealth,
     TaskView,
+    require,
 )
 from teleop_leap.gestures import GestureClassifier
 from teleop_leap.operator import OperatorParams, Seen, SimOperator
@@ -261,6 +262,7 @@ class LeapWsSource(_HandsSource):
         problem = url_problem(str(self.opts["url"]), bool(self.opts["allow_remote"]))
         if problem:
             raise DeviceError(f"leap-ws.url {problem}")
+        require("websockets", "teleop-console[leap]")
         self._load()
         self._lock = threading.Lock()
         self._newest: HandFrame | None = None

@@ -49,6 +49,7 @@ from console import (
     RobotBackend,
     RobotState,
     TaskSetup,
+    require,
 )
 from teleop_mujoco.contacts import CLASSES, ContactClassifier, geom_classes
 from teleop_mujoco.scene import (
@@ -229,9 +230,7 @@ class MujocoBackend(_ArmBackend):
     description = "MuJoCo UR5e-class arm with gripper, F/T sensor, table and task fixtures"
 
     def _load_physics(self) -> None:
-        import mujoco
-
-        self._mj = mujoco
+        self._mj = require("mujoco", "teleop-console[mujoco]")
         self._build(None)
         self._scene_objects = tuple(self._bodies)
 
