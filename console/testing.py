@@ -201,8 +201,10 @@ def poisoned(sample: Sample) -> Sample:
     return Sample(sample.t_ns, sample.source, sample.kind, values, sample.events)
 
 
-def check_input_source(cls: type[InputSource]) -> None:
-    """Defaults construct; open/close twice; wants_view is a bool; read never blocks;
+def check_input_source(cls: type[InputSource], *, timing: bool = True) -> None:
+    """Defaults construct; open/close twice; wants_view is a bool; read never blocks
+    (each call under ``NON_BLOCKING_S`` of wall time, checked when ``timing``: a loaded CI
+    may pass False in a test it runs always and keep a ``timing``-marked one with True);
     samples finite or invalid; valid samples within the class's declared ``bounds``."""
     check_declarations(cls)
     assert cls.bounds is None or isinstance(cls.bounds, SampleBounds), \
@@ -231,11 +233,14 @@ def check_input_source(cls: type[InputSource]) -> None:
     check_attachments(src)
     src.close()
     src.close()
-    assert worst < NON_BLOCKING_S, f"{cls.name}.read took {worst * 1e3:.1f} ms"
+    if timing:
+        assert worst < NON_BLOCKING_S, f"{cls.name}.read took {worst * 1e3:.1f} ms"
 
 
-def check_mapper(cls: type[Mapper], samples: tuple[Sample, ...] | None = None) -> None:
-    """Finite commands in every mode, also from empty and NaN-poisoned samples."""
+def check_mapper(cls: type[Mapper], samples: tuple[Sample, ...] | None = None, *,
+                 timing: bool = True) -> None:
+    """Finite commands in every mode, also from empty and NaN-poisoned samples; each call
+    under ``NON_BLOCKING_S`` of wall time when ``timing`` (as in ``check_input_source``)."""
     check_declarations(cls)
     samples = samples_from_sources() if samples is None else samples
     mapper = cls(None, context())
@@ -251,7 +256,7 @@ def check_mapper(cls: type[Mapper], samples: tuple[Sample, ...] | None = None) -
             assert isinstance(cmd, Command), cmd
             assert np.shape(cmd.twist) == (6,) and np.all(np.isfinite(cmd.twist)), (mode, cmd)
             assert cmd.gripper is None or math.isfinite(cmd.gripper)
-            assert elapsed < NON_BLOCKING_S
+            assert elapsed < NON_BLOCKING_S or not timing, f"{cls.name}.map took {elapsed} s"
     for mode in (Mode.STANDBY, Mode.CLUTCH):
         cmd = mapper.map(batches[-1] if samples else {}, mode, state, 0.002)
         assert np.allclose(cmd.twist, 0.0), f"{cls.name} moves in {mode.name}"

@@ -7,6 +7,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 HEAVY = ("mujoco", "pinocchio", "textual", "sklearn", "scipy", "mcap", "pylsl", "websockets")
 
 
@@ -15,13 +17,17 @@ def _teleop(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
                           text=True, timeout=timeout)
 
 
-def test_help_is_fast_and_imports_nothing_heavy():
+def test_help_imports_nothing_heavy():
     probe = subprocess.run([sys.executable, "-c", (
         "import sys; from console.cli import build_parser\n"
         "try:\n    build_parser(['--help']).parse_args(['--help'])\nexcept SystemExit:\n    pass\n"
         f"print([m for m in {HEAVY!r} if m in sys.modules])")],
         capture_output=True, text=True, timeout=60)
     assert probe.stdout.strip().splitlines()[-1] == "[]", probe.stdout
+
+
+@pytest.mark.timing
+def test_help_is_fast():
     best = min(_timed_help() for _ in range(5))
     assert best <= 0.3, f"teleop --help took {best:.2f} s"
 

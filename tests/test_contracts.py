@@ -1,6 +1,9 @@
-"""The contract suites of console.testing, over every registered plugin."""
+"""The contract suites of console.testing, over every registered plugin; the wall-clock
+bound of ``read`` and ``map`` (NON_BLOCKING_S) in ``timing``-marked tests of their own."""
 
 from __future__ import annotations
+
+import pytest
 
 from console.testing import (
     check_backend,
@@ -12,10 +15,20 @@ from console.testing import (
 
 
 def test_input_source_contract(input_plugin):
+    check_input_source(input_plugin, timing=False)
+
+
+@pytest.mark.timing
+def test_input_source_read_never_blocks(input_plugin):
     check_input_source(input_plugin)
 
 
 def test_mapper_contract(mapper_plugin):
+    check_mapper(mapper_plugin, timing=False)
+
+
+@pytest.mark.timing
+def test_mapper_map_never_blocks(mapper_plugin):
     check_mapper(mapper_plugin)
 
 

@@ -239,6 +239,7 @@ def _wait(predicate, timeout_s: float, step_s: float = 0.0005):
     return None
 
 
+@pytest.mark.timing
 def test_process_transport_estop_latency_p99_under_20ms():
     handle = start_engine(load_profile(DEMO), transport="process", seed=1)
     try:
@@ -357,6 +358,7 @@ def _running(pid: int) -> bool:
     return state not in ("Z", "X")
 
 
+@pytest.mark.timing
 def test_parent_killed_engine_exits_within_1s():
     parent = subprocess.Popen([sys.executable, "-c", PARENT], stdout=subprocess.PIPE, text=True)
     try:
@@ -673,6 +675,7 @@ def _idle_entries(core: int) -> dict[str, int]:
             for d in sorted(base.glob("state*"))}
 
 
+@pytest.mark.sysfs
 @pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="Linux scheduling API")
 def test_the_kernel_keeps_a_core_held_at_0_us_out_of_its_halting_idle_states():
     core = max(os.sched_getaffinity(0))
@@ -725,6 +728,7 @@ def test_the_process_engine_reports_its_loop_scheduling():
         assert _real_qos(core).read_text() == before
 
 
+@pytest.mark.sysfs
 @pytest.mark.skipif(not _may_set_real_qos(loop_core(os.sched_getaffinity(0))),
                     reason="no writable PM QoS request on the engine's core")
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
@@ -879,6 +883,7 @@ def test_a_task_view_that_is_not_a_task_view_is_a_plugin_fault():
         session.close()
 
 
+@pytest.mark.timing
 def test_snapshot_frames_never_block_the_writer_and_arrive_whole():
     import multiprocessing as mp
 

@@ -167,6 +167,7 @@ def test_wrong_channel_count_is_reported():
         pusher.close()
 
 
+@pytest.mark.timing
 def test_absent_stream_does_not_block():
     from teleop_imu.lsl import ImuLslSource
 

@@ -158,6 +158,7 @@ def test_protocol_round_trip_in_si_units():
         parse_frame(obj)
 
 
+@pytest.mark.timing
 def test_live_stream_gives_si_samples_and_debounced_gestures_without_blocking(service):
     src = _source(service.port)
     try:
@@ -199,6 +200,7 @@ def test_live_samples_pass_the_bounds_and_a_palm_5_m_away_does_not(service):
     assert problems == {"right_palm[1] = 5 outside [-1.2, 1.2]"}, problems
 
 
+@pytest.mark.timing
 def test_hand_loss_and_service_silence_go_stale_then_stop_and_reanchor(service):
     src = _source(service.port, stop_on_loss_s=0.3)
     mapper = IncrementalMapper()
@@ -245,6 +247,7 @@ def test_malformed_frames_are_counted_not_raised(service):
         src.close()
 
 
+@pytest.mark.timing
 def test_no_service_open_does_not_block_and_health_says_why():
     import socket
 

@@ -467,6 +467,7 @@ def test_bad_arguments_are_clear_errors(tmp_path: Path) -> None:
         open_reader(tmp_path / "missing.mcap")
 
 
+@pytest.mark.timing
 def test_log_never_blocks_and_overflow_is_counted(tmp_path: Path) -> None:
     rec = Recorder(tmp_path / "o.mcap", metadata={}, max_queue=2000, backpressure=False)
     time.sleep(0.3)

@@ -188,6 +188,7 @@ class LatchWatch:
         self.armed.set()
 
 
+@pytest.mark.timing
 async def test_estop_latency_screen_and_recover_needs_confirm_and_never_moves():
     # The script holds the home pose, so any motion after recover would be the recover's.
     app = create_app(demo("input.script.waypoints=[0.4, 0.0, 0.3]"), engine="inline")
@@ -387,6 +388,7 @@ async def test_bad_profile_shows_every_problem_and_starts_nothing(tmp_path):
     assert app.return_code == 2
 
 
+@pytest.mark.timing
 async def test_engine_process_killed_banner_within_1s_and_recording_readable(tmp_path):
     from mcap.reader import make_reader
 
@@ -530,6 +532,7 @@ def register_input_sources(register):
 '''
 
 
+@pytest.mark.timing
 async def test_disconnected_source_turns_red_and_mode_shows_stale_input(tmp_path):
     plugins = tmp_path / "plugins"
     plugins.mkdir()
