@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -31,61 +32,57 @@ from console.kinematics.linalg import (
 )
 from console.types import LATCHING, Limits, RobotState, SafetyStatus, Status
 
-SAFETY_OPTIONS = (
-    Option("input_timeout_s", "float", 0.1, "newest motion sample older than this is stale (s)",
-           min=0.005, max=5.0),
-    Option("stop_budget_s", "float", 0.2, "a stop reaches zero speed within this (s)",
-           min=0.01, max=2.0),
-    Option("max_linear_speed", "float", 0.25, "EEF linear speed limit (m/s)", min=0.0, max=2.0),
-    Option("max_angular_speed", "float", 1.0, "EEF angular speed limit (rad/s)",
-           min=0.0, max=6.0),
-    Option("max_linear_accel", "float", 2.5, "EEF linear acceleration limit (m/s²)",
-           min=0.01, max=50.0),
-    Option("max_angular_accel", "float", 10.0, "EEF angular acceleration limit (rad/s²)",
-           min=0.01, max=200.0),
-    Option("f_threshold_n", "float", 40.0, "per-axis force above which the axis is gated (N)",
-           min=0.0, max=1000.0),
-    Option("f_max_n", "float", 70.0, "force magnitude that latches FORCE_STOP (N)",
-           min=0.0, max=1000.0),
-    Option("gating", "str", "directional", "gated axis: move only away from contact, or freeze",
-           choices=("directional", "freeze")),
-    Option("cond_decel", "float", 17.0, "Jacobian condition number where slowing starts",
-           min=1.0, max=1e6),
-    Option("cond_halt", "float", 30.0, "Jacobian condition number where motion toward it stops",
-           min=1.0, max=1e6),
-    Option("joint_margin_rad", "float", 0.1, "no motion toward a joint limit closer than this "
-           "(rad)", min=0.0, max=1.0),
-    Option("plugin_timeout_s", "float", 0.02, "a plugin call longer than this is a hang (s); "
-           "headless and in-process engines allow at least 0.25 s; in a real-time loop, "
-           "time the machine kept the call from its CPU is a stall, not a hang",
-           min=0.0005, max=10.0),
-)
-"""What the ``[safety]`` profile section accepts."""
+
+def _option(default: Any, doc: str, **bounds: Any) -> Any:
+    """A ``SafetyConfig`` field that is also a ``[safety]`` profile option: its default, its
+    one-line doc with the unit, and ``Option``'s bounds (``min``, ``max``, ``choices``)."""
+    return field(default=default, metadata={"doc": doc, "bounds": bounds})
 
 
 @dataclass(frozen=True)
 class SafetyConfig:
-    """Validated ``[safety]`` settings (see ``SAFETY_OPTIONS`` for units)."""
+    """Validated ``[safety]`` settings. Each field is one profile option (``SAFETY_OPTIONS``
+    is built from these): adding an option is adding a field here."""
 
-    input_timeout_s: float = 0.1
-    stop_budget_s: float = 0.2
-    max_linear_speed: float = 0.25
-    max_angular_speed: float = 1.0
-    max_linear_accel: float = 2.5
-    max_angular_accel: float = 10.0
-    f_threshold_n: float = 40.0
-    f_max_n: float = 70.0
-    gating: str = "directional"
-    cond_decel: float = 17.0
-    cond_halt: float = 30.0
-    joint_margin_rad: float = 0.1
-    plugin_timeout_s: float = 0.02
+    input_timeout_s: float = _option(0.1, "newest motion sample older than this is stale (s)",
+                                     min=0.005, max=5.0)
+    stop_budget_s: float = _option(0.2, "a stop reaches zero speed within this (s)",
+                                   min=0.01, max=2.0)
+    max_linear_speed: float = _option(0.25, "EEF linear speed limit (m/s)", min=0.0, max=2.0)
+    max_angular_speed: float = _option(1.0, "EEF angular speed limit (rad/s)",
+                                       min=0.0, max=6.0)
+    max_linear_accel: float = _option(2.5, "EEF linear acceleration limit (m/s²)",
+                                      min=0.01, max=50.0)
+    max_angular_accel: float = _option(10.0, "EEF angular acceleration limit (rad/s²)",
+                                       min=0.01, max=200.0)
+    f_threshold_n: float = _option(40.0, "per-axis force above which the axis is gated (N)",
+                                   min=0.0, max=1000.0)
+    f_max_n: float = _option(70.0, "force magnitude that latches FORCE_STOP (N)",
+                             min=0.0, max=1000.0)
+    gating: str = _option("directional", "gated axis: move only away from contact, or freeze",
+                          choices=("directional", "freeze"))
+    cond_decel: float = _option(17.0, "Jacobian condition number where slowing starts",
+                                min=1.0, max=1e6)
+    cond_halt: float = _option(30.0, "Jacobian condition number where motion toward it stops",
+                               min=1.0, max=1e6)
+    joint_margin_rad: float = _option(0.1, "no motion toward a joint limit closer than this "
+                                      "(rad)", min=0.0, max=1.0)
+    plugin_timeout_s: float = _option(
+        0.02, "a plugin call longer than this is a hang (s); headless and in-process engines "
+        "allow at least 0.25 s; in a real-time loop, time the machine kept the call from its "
+        "CPU is a stall, not a hang", min=0.0005, max=10.0)
 
     @classmethod
     def from_options(cls, opts: dict) -> SafetyConfig:
         """Build from a validated options dict (unknown keys ignored)."""
         names = {f.name for f in fields(cls)}
         return cls(**{k: v for k, v in opts.items() if k in names})
+
+
+SAFETY_OPTIONS = tuple(Option(f.name, str(f.type), f.default, f.metadata["doc"],
+                              **f.metadata["bounds"]) for f in fields(SafetyConfig))
+"""What the ``[safety]`` profile section accepts (``SafetyConfig``'s fields; the field's
+annotation is the option's type: ``float``, ``int``, ``bool`` or ``str``)."""
 
 
 def contradictions(opts: dict) -> list[tuple[str, str]]:

@@ -297,3 +297,19 @@ def test_shortcuts_change_nothing() -> None:
             assert st_fast == st_full
             bounded += before is not None and fast._anchor is before  # not re-anchored
     assert bounded > 1000  # the bound was used, not just the full path
+
+
+def test_the_safety_options_are_the_config_fields_with_valid_defaults():
+    """One table: every ``SafetyConfig`` field is a ``[safety]`` option of its type, and the
+    defaults of both agree and pass the option's own bounds."""
+    from dataclasses import fields
+
+    from console.profiles import check_value
+    from console.safety import SAFETY_OPTIONS
+
+    assert [o.name for o in SAFETY_OPTIONS] == [f.name for f in fields(SafetyConfig)]
+    assert SafetyConfig.from_options({o.name: o.default for o in SAFETY_OPTIONS}) == CFG
+    for o in SAFETY_OPTIONS:
+        assert o.type in ("float", "int", "bool", "str"), o
+        assert type(o.default).__name__ == o.type and o.doc, o
+        assert check_value(o, o.default) == "", o
