@@ -38,6 +38,26 @@ class Outputs:
     safety: Any
     _call: Any  # Session._call
     _loop_core: Any  # Session._loop_core
+    state: Any
+    task: Any
+    mapper: Any
+    backend: Any
+    sources: dict[str, Any]
+    sinks: dict[str, Any]
+    latest: dict[str, Any]
+    fsm: Any
+    vibration: tuple[float, float, float]
+    deadline_misses: int
+    misses: Any
+    trial: int
+    trial_running: bool
+    results: list[Any]
+    events: Any
+    record_path: Any
+    recorder: Any
+    keyboard: bool
+    _workspace: Any
+    safety_events: dict[str, int]
 
     def tick_percentiles(self, recent: int | None = None) -> tuple[float, float]:
         """(p50, p99) tick cost in µs over the kept ticks, or the ``recent`` newest."""
@@ -77,20 +97,18 @@ class Outputs:
         cmd_target = None
         for sample in self.latest.values():
             if "target" in sample.values:
-                cmd_target = tuple(float(x) for x in np.asarray(sample.values["target"])[:3])
+                cmd_target = _vec3(np.asarray(sample.values["target"]))
         gesture = next((s.gesture for s in self.latest.values() if s.gesture is not None), None)
         return Snapshot(
             t_ns=self.now_ns, mode=self.fsm.mode.value, safety=self.safety, gesture=gesture,
             scales=tuple(self.mapper.scales().items()),
             scale_specs=tuple(type(self.mapper).scale_specs),
-            force=tuple(float(x) for x in st.force), torque=tuple(float(x) for x in st.torque),
+            force=_vec3(st.force), torque=_vec3(st.torque),
             vibration_hz=self.vibration, feedback=tuple(self.feedback.items()),
-            eef=tuple(float(x) for x in st.position),
+            eef=_vec3(st.position),
             target=cmd_target,
-            objects=tuple((k, tuple(float(x) for x in v[:3])) for k, v in
-                          (view.objects.items() if view else ())),
-            goals=tuple((k, tuple(float(x) for x in v[:4])) for k, v in
-                        (view.goals.items() if view else ())),
+            objects=tuple((k, _vec3(v)) for k, v in (view.objects.items() if view else ())),
+            goals=tuple((k, _vec4(v)) for k, v in (view.goals.items() if view else ())),
             sources=tuple(h for h in health if h is not None),
             source_names=tuple((r, s.display_name) for r, s in self.sources.items()
                                if s.display_name),
@@ -144,7 +162,7 @@ class Outputs:
                 "profile_sha256": self.profile.sha256, "seed": str(self.seed),
                 "versions": versions, "period_s": str(self.period_s),
                 "effective_profile": self.profile.effective()}  # replays --set/--task runs
-        attachments = {}
+        attachments: dict[str, tuple[str, bytes]] = {}
         for plugin in [*self.sources.values(), self.mapper, self.backend, self.task,
                        *self.sinks.values()]:
             attachments.update(_attachments_of(plugin))
@@ -157,6 +175,16 @@ class Outputs:
     def _log_event(self, kind: str, data: dict) -> None:
         if self.recorder is not None:
             self.recorder.log("/trial/events", self.now_ns, {"event": kind, **data})
+
+
+def _vec3(v: Any) -> tuple[float, float, float]:
+    """The first three entries of ``v`` as Python floats."""
+    return float(v[0]), float(v[1]), float(v[2])
+
+
+def _vec4(v: Any) -> tuple[float, float, float, float]:
+    """The first four entries of ``v`` as Python floats."""
+    return float(v[0]), float(v[1]), float(v[2]), float(v[3])
 
 
 def _attachments_of(plugin: Any) -> Mapping[str, tuple[str, bytes]]:
