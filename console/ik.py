@@ -168,7 +168,7 @@ def _dls(jac: np.ndarray, twist: np.ndarray, x: np.ndarray | None, sigma_eps: fl
         solvable = smin > 1e-12 or lam > 0.0
     # undamped with full column rank, J⁺J = I: the null-space term vanishes
     null_space = x is not None and (lam > 0.0 or wide)
-    rhs = np.array((twist, jac.dot(x))).T if null_space else twist
+    rhs = np.array((twist, jac.dot(x))).T if null_space and x is not None else twist
     if not wide:
         rhs = jac_t.dot(rhs)
     z = spd_solve(g + (lam * lam) * eye if lam > 0.0 else g, rhs) if solvable else None

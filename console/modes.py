@@ -33,13 +33,13 @@ class ModeMachine:
     """The FSM; also holds the gripper closure set by gripper events (0 open, 1 closed)."""
 
     def __init__(self) -> None:
-        self.mode = Mode.STANDBY
-        self.gripper = 0.0
-        self._resume = Mode.COARSE
+        self.reset()
 
     def reset(self) -> None:
         """Back to STANDBY with the gripper open."""
-        self.__init__()
+        self.mode = Mode.STANDBY
+        self.gripper = 0.0
+        self._resume = Mode.COARSE
 
     def handle(self, event: ModeEvent, t_ns: int = 0) -> Transition | None:
         """Apply one event; return the transition, or None when the event does not apply."""

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -97,7 +98,7 @@ def check_sample(sample: Sample, bounds: SampleBounds | None, previous: Sample |
             problem = _quaternions(key, a.shape, flat)
             if problem:
                 return problem
-        if rule.rate is not None and dt > 0:
+        if rule.rate is not None and previous is not None and dt > 0:
             problem = _rate(key, a.shape, flat, previous.values.get(key), rule.rate, dt)
             if problem:
                 return problem
@@ -125,7 +126,7 @@ def _quaternions(key: str, shape: tuple[int, ...], flat: list[float]) -> str:
     return ""
 
 
-def _rate(key: str, shape: tuple[int, ...], flat: list[float], before: object, rate: float,
+def _rate(key: str, shape: tuple[int, ...], flat: list[float], before: Any, rate: float,
           dt: float) -> str:
     if before is None or np.shape(before) != shape:
         return ""

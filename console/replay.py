@@ -107,7 +107,8 @@ class ReplaySource(InputSource):
                              for t, s in self._samples]
         span = (self._samples[-1][0] - self._samples[0][0]) / 1e9
         self._rate = (len(self._samples) - 1) / span if span > 0 else 0.0
-        self.bounds = _recorded_bounds(rec.session, role)
+        # per replayed file: the recorded source's own bounds shadow the class's None
+        self.bounds = _recorded_bounds(rec.session, role)  # type: ignore[misc]
         self._loaded = True
 
     def close(self) -> None:
@@ -156,7 +157,8 @@ def _recorded_bounds(session: dict, role: str) -> SampleBounds | None:
     from console.plugins import registry
 
     try:
-        return registry().get("input", plugin).bounds
+        cls = registry().get("input", plugin)
+        return cls.bounds if issubclass(cls, InputSource) else None
     except PluginError:
         return None
 

@@ -172,8 +172,8 @@ def analyse(path: str | Path) -> dict[str, Any]:
 
 def _trial_row(p: dict) -> dict[str, Any]:
     """A ``/trial/result`` payload (flat, or with a nested ``result``) as a table row."""
-    r = p.get("result") if isinstance(p.get("result"), dict) else p
-    phases = r.get("phases") if isinstance(r.get("phases"), dict) else {}
+    r: dict = p["result"] if isinstance(p.get("result"), dict) else p
+    phases: dict = r["phases"] if isinstance(r.get("phases"), dict) else {}
     return {
         "scale": str(p.get("scale", "")), "trial": p.get("trial"),
         "task": r.get("task", ""), "success": r.get("success"),

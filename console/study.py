@@ -62,6 +62,10 @@ class TrialSpec:
         return " ".join(parts) or "profile"
 
 
+_BOUNDARY: dict[object, str] = {True: "Out", False: "In"}
+"""The table's boundary column from a result's ``boundary_violation`` (else empty)."""
+
+
 def run_trial(spec: TrialSpec) -> dict[str, Any]:
     """Run one trial headless and record it; ``{"error": ...}`` instead of raising."""
     from console.engine import run_headless
@@ -190,7 +194,7 @@ def summarise(specs: list[TrialSpec], outcomes: dict[str, dict[str, Any]]) -> di
             "ratio": o.get("scale", "") or spec.label, "overrides": " ".join(spec.overrides),
             "seed": spec.seed, "trial": i + 1, "success": o.get("success"),
             "touch": o.get("touch_violations"),
-            "boundary": {True: "Out", False: "In"}.get(o.get("boundary_violation"), ""),
+            "boundary": _BOUNDARY.get(o.get("boundary_violation"), ""),
             "time": _mmss(t) if t is not None else "", "time_s": t,
             "max_force_n": o.get("max_force_n"),
             "time_over_threshold_s": o.get("time_over_threshold_s"),

@@ -25,7 +25,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import fields
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -179,7 +179,7 @@ def samples_from_sources(n_reads: int = 200) -> tuple[Sample, ...]:
     """One valid sample from every selected source that produces one without hardware."""
     out = []
     for cls in selected("input"):
-        src = cls(None, context(cls.name))
+        src = cast(InputSource, cls(None, context(cls.name)))
         try:
             src.open()
             state = dummy_state()
@@ -249,7 +249,8 @@ def check_mapper(cls: type[Mapper], samples: tuple[Sample, ...] | None = None, *
     check_attachments(mapper)
     for v in mapper.scales().values():
         assert math.isfinite(v)
-    batches = [{}] + [{"a": s} for s in samples] + [{"a": poisoned(s)} for s in samples]
+    batches: list[dict[str, Sample]] = [{}] + [{"a": s} for s in samples] + [
+        {"a": poisoned(s)} for s in samples]
     for batch in batches:
         for mode in Mode:
             cmd, elapsed = _timed(mapper.map, batch, mode, state, 0.002)

@@ -69,6 +69,7 @@ class IdleLatencyRequest:
                     self._path.write_text(before)
         guard, self._guard = self._guard, None
         if guard is not None:
+            assert guard.stdin is not None  # started with stdin=PIPE
             guard.stdin.close()  # its check finds the file no longer ours
             with contextlib.suppress(subprocess.TimeoutExpired):
                 guard.wait(1.0)

@@ -236,7 +236,8 @@ class Recorder:
             except BlockingIOError:
                 if not block:
                     return
-                status = [] if self._status_buf is None else [self._proc.stdout.fileno()]
+                out_fd = self._proc.stdout
+                status = [] if self._status_buf is None or out_fd is None else [out_fd.fileno()]
                 if out.wait_writable(0.5, status):  # the writer's status: read it, or it
                     self._read_status()             # could wait for us to
                 continue
@@ -336,7 +337,7 @@ class Recorder:
                                                "log_tick()"):
             return
         try:
-            data = b"".join(arrays)
+            data = b"".join(arrays)  # type: ignore[arg-type]  # arrays are buffers
         except TypeError:  # not C-contiguous
             data = b"".join([a.tobytes() for a in arrays])  # C order
         if len(data) != self._tick_bytes:

@@ -28,7 +28,7 @@ import pickle
 import signal
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 from orjson import dumps as _orjson_dumps
@@ -50,7 +50,7 @@ from console.recording.schema import (
     _with_crc,
 )
 
-_FORMATS = {"<f8": "d", "<f4": "f", "<i8": "q", "<i4": "i", "<i2": "h", "|i1": "b",
+_FORMATS: dict[str, Any] = {"<f8": "d", "<f4": "f", "<i8": "q", "<i4": "i", "<i2": "h", "|i1": "b",
             "<u8": "Q", "<u4": "I", "<u2": "H", "|u1": "B", "|b1": "?"}
 _LITTLE = sys.byteorder == "little"
 
@@ -312,7 +312,7 @@ def tick_messages(item: tuple) -> list[tuple[str, bytes]]:
             for topic, packed in _tick_payloads(item)]
 
 
-def _usual_tick_messages(t_ns: int, f: list[float], shapes: tuple, raw_gripper: Any,
+def _usual_tick_messages(t_ns: int, f: Sequence[float], shapes: tuple, raw_gripper: Any,
                          reanchor: bool, governed_gripper: Any, code: str, gripper: Any,
                          contacts: list[str], vibration: Any,
                          objects: Any) -> list[tuple[str, bytes]]:
@@ -483,7 +483,8 @@ def _writer_main() -> int:  # pragma: no cover - runs in the writer process (tes
             frame = frames.next(chunk_s - (time.monotonic() - last))
             item = None if frame is None else frame[0]
             if type(item[0] if item else None) is list:  # a batch: (records, tick scalars)
-                for topic, t_ns, data in ticks.messages(*item, frame[1]):
+                assert frame is not None and item is not None
+                for topic, t_ns, data in ticks.messages(item[0], item[1], frame[1]):
                     w.add_message(chan[topic], t_ns, data, t_ns)
                     pending += 1
             elif item is not None and item[0] == "E":

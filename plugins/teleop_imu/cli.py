@@ -51,7 +51,8 @@ def _record_live(opts: dict, role: str, seconds: float) -> tuple[np.ndarray, np.
     src = ImuLslSource(opts, PluginContext(role=role))
     src.open()
     try:
-        quats, gyros = [], []
+        quats: list[np.ndarray] = []
+        gyros: list[np.ndarray] = []
         t_end = time.monotonic() + seconds
         first = time.monotonic() + 5.0
         while time.monotonic() < t_end or (not quats and time.monotonic() < first):

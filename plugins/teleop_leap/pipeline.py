@@ -156,8 +156,9 @@ class HandPipeline:
             angles = bending_angles(left.joints)
             label, ll = self.classifier.classify(angles)
             events += self.debouncer.update(label)
-            reading = GestureReading(label, self.classifier.name(label), ll,
-                                     float(self.classifier.p0),
+            p0 = self.classifier.p0
+            assert p0 is not None  # a trained classifier has its threshold
+            reading = GestureReading(label, self.classifier.name(label), ll, float(p0),
                                      self.debouncer.count if label else 0,
                                      self.debouncer.frames)
             values["left_present"] = np.array(1.0)

@@ -18,6 +18,7 @@ NumPy; no I/O, no clock.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -141,7 +142,7 @@ class EMFitter:
                    self.scale.copy(), self.lower_bound, self.n_iter)
 
 
-def fit(X: np.ndarray, n_components: int = 12, **kw: float) -> GMM:
+def fit(X: np.ndarray, n_components: int = 12, **kw: Any) -> GMM:
     """Fit to convergence in one call."""
     f = EMFitter(X, n_components, **kw)
     while not f.step(50):
