@@ -54,7 +54,6 @@ keys (``<scale>_down`` / ``<scale>_up``) come from its ``scale_specs``; ``[ui.ke
 remaps both."""
 
 PLUGIN_SECTIONS = {"mapper": "mapper", "backend": "backend", "task": "task"}
-MULTI_SECTIONS = {"input": "input", "feedback": "feedback"}
 FIXED_SECTIONS = {"operator": OPERATOR_OPTIONS, "engine": ENGINE_OPTIONS,
                   "safety": SAFETY_OPTIONS}
 ALL_SECTIONS = [*FIXED_SECTIONS, "input", "mapper", "backend", "task", "feedback", "ui"]
