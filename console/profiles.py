@@ -423,7 +423,7 @@ class _Validator:
         if not isinstance(data.get("input"), dict) or not data["input"]:
             self.err(("input",), "at least one input source is needed: a table [input.<role>] "
                      "with plugin = \"...\"")
-        specs = {}
+        specs: dict[str, Any] = {}  # section -> PluginSpec (None only with a problem)
         for section in PLUGIN_SECTIONS:
             if section not in data:
                 self.err((), f"missing section [{section}] (with plugin = \"...\")")

@@ -249,7 +249,7 @@ class Governor:
                 self._hold_after_recover = False
             else:
                 stop = True
-        target = [0.0] * 6 if stop else self._shape(tw, state, force, active)
+        target = [0.0] * 6 if stop or tw is None else self._shape(tw, state, force, active)
         out = self._accelerate(target, dt)
         code = max(active, default=Status.OK)
         if code in self.latched:

@@ -408,7 +408,7 @@ class TeleopApp(App[int]):
         self.dashboard.set_banner("")
         self.start_engine()
 
-    def action_quit(self) -> None:
+    def action_quit(self) -> None:  # type: ignore[override]  # Textual runs sync actions too
         """Quit (asking first while recording): the engine holds the robot and closes."""
         if self.last is not None and self.last.recording and self.engine_state == "running":
             def answered(yes: bool | None) -> None:

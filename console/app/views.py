@@ -15,7 +15,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
+from rich.console import JustifyMethod
 from rich.table import Table
 from rich.text import Span, Text
 
@@ -152,8 +154,8 @@ from console.app.scaleview import ScalesView, render_scales  # noqa: E402,F401 -
 class ForcesView:
     """Contact force in ``B`` (N), the gate and stop thresholds (N), vibration (Hz)."""
 
-    force: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    vibration_hz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    force: tuple[float, ...] = (0.0, 0.0, 0.0)  # (3,)
+    vibration_hz: tuple[float, ...] = (0.0, 0.0, 0.0)  # (3,)
     f_threshold_n: float = 40.0
     f_max_n: float = 70.0
     feedback: tuple[tuple[str, tuple[int, ...]], ...] = ()
@@ -363,8 +365,10 @@ def render_scoreboard(view: ScoreboardView, lines: int = 8) -> Table:
     """
     table = Table(expand=False, box=None, padding=(0, 1), show_edge=False,
                   header_style="bold dim")
-    for name, justify in (("ratio", "left"), ("trial", "right"), ("touch", "right"),
-                          ("boundary", "center"), ("time", "right"), ("", "left")):
+    columns: tuple[tuple[str, JustifyMethod], ...] = (
+        ("ratio", "left"), ("trial", "right"), ("touch", "right"), ("boundary", "center"),
+        ("time", "right"), ("", "left"))
+    for name, justify in columns:
         table.add_column(name, justify=justify, no_wrap=True)
     rows = list(view.rows)
     room = max(1, lines - 1 - (1 if view.running else 0))
@@ -483,7 +487,7 @@ class WorkspaceView:
     def from_snapshot(cls, snap: Snapshot) -> WorkspaceView:
         """The workspace panel's view of ``snap``."""
 
-        def mm(v: Sequence[float]) -> tuple[float, ...]:
+        def mm(v: Sequence[float]) -> Any:  # the tuple of v's length (3, or 4 for goals)
             return tuple(round(float(x), 3) for x in v)
 
         bounds = snap.workspace

@@ -26,7 +26,7 @@ import numpy as np
 try:  # the thread's CPU time and context switches (Linux): hangs told from stalls
     from resource import RUSAGE_THREAD, getrusage
 except ImportError:  # pragma: no cover - not Linux
-    RUSAGE_THREAD = None
+    RUSAGE_THREAD = None  # type: ignore[misc, assignment]
 
 from console.engine.commands import CommandKind, OperatorCommand
 from console.engine.outputs import RING, Outputs
@@ -424,6 +424,7 @@ class Session(Outputs):
     def _govern(self, cmd: Command, gripper: float, state: RobotState, dt: float, age: float,
                 problem: str) -> Command:
         """The governed command; a latched stop leaves the gripper as it was."""
+        assert self.governor is not None  # made by open()
         twist, self.safety = self.governor.govern(cmd.twist, state, dt, input_age_s=age,
                                                   input_problem=problem)
         if self.safety.latched:
@@ -467,7 +468,8 @@ class Session(Outputs):
                          self.vibration if self.sinks else None, self.ticks % 10 == 0)
             if len(self.feedback) > 1:
                 log_other_sinks(rec, now_ns, self.feedback)
-            if rec.error and Status.PLUGIN_FAULT not in self.governor.latched:
+            if rec.error and self.governor is not None \
+                    and Status.PLUGIN_FAULT not in self.governor.latched:
                 self._fault(f"recording failed: {rec.error}")
 
     def _input_age(self, now_ns: int, sources: dict[str, InputSource]) -> float:
@@ -529,9 +531,11 @@ class Session(Outputs):
         handler(value)
 
     def _estop(self, _: Any) -> None:
+        assert self.governor is not None  # commands are served once the session is open
         self.governor.latch(Status.ESTOP, "operator e-stop")
 
     def _recover(self, _: Any) -> None:
+        assert self.governor is not None and self.state is not None  # the session is open
         self.governor.recover()
         self.mapper.reset(self.state)
         self.events.append("recover: latches cleared; robot held until new motion")
@@ -543,6 +547,7 @@ class Session(Outputs):
         name, new = value
         try:
             self.mapper.set_scale(name, float(new))
+            assert self.state is not None  # commands are served once the session is open
             self.mapper.reset(self.state)
         except ValueError as exc:
             self.events.append(f"scale: {exc}")

@@ -273,8 +273,8 @@ class LeapWsSource(_HandsSource):
         self._stop = threading.Event()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._last_frame_mono = time.monotonic()
-        self._thread = threading.Thread(target=self._run, name=f"leap-ws {self.context.role}",
-                                        daemon=True)
+        self._thread: threading.Thread | None = threading.Thread(
+            target=self._run, name=f"leap-ws {self.context.role}", daemon=True)
         self._thread.start()
 
     def close(self) -> None:
