@@ -75,6 +75,10 @@ class FrameWriter:
         else:
             q.append([memoryview(blob), weight, 0])
 
+    def discard(self) -> None:
+        """Drop every queued byte (the reader is gone: nothing will take them)."""
+        self._queue.clear()
+
     def write(self) -> int:
         """One ``writev`` of what is queued; the weight of the frames it finished.
 

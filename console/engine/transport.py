@@ -2,9 +2,9 @@
 
 ``inline`` runs the session in a thread of this process (tests, embedding); ``process``
 runs it in its own OS process (the UI), ``python -m console.engine.process``, sending
-immutable ``Snapshot``s out and taking ``OperatorCommand``s in, each a pickled frame on a
-pipe of its own. A process engine whose parent dies stops the robot, closes its recording
-and exits within 1 s.
+immutable ``Snapshot``s out and taking ``OperatorCommand``s in, each pickled in a
+``console.framing`` frame on a pipe of its own. A process engine whose parent dies stops
+the robot, closes its recording and exits within 1 s.
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ import os
 import pickle
 import queue
 import select
-import struct
 import subprocess
 import sys
 import threading
@@ -27,6 +26,7 @@ from console.engine.commands import CommandKind, OperatorCommand
 from console.engine.realtime import loop_core
 from console.engine.session import Session
 from console.errors import ConsoleError, EngineError
+from console.framing import FrameReader, FrameWriter
 from console.profiles import Profile
 from console.types import Snapshot
 
@@ -150,12 +150,15 @@ class InlineEngine(EngineHandle):
         self._thread.join(timeout_s)
 
 
-_FRAME_LEN = struct.Struct("<I")
+_PICKLED = "pickle"
+"""The ``console.framing`` value of the engine's frames: the item is pickled in the data."""
 
 
 class _FrameWriter:
-    """A pipe's writing end, pickled frames: the engine's snapshots (written from the loop
-    thread, never blocking) and the UI's commands (``send``: never dropped).
+    """A pipe's writing end, one pickled item a ``console.framing`` frame: the engine's
+    snapshots (written from the loop thread, never blocking) and the UI's commands
+    (``send``: never dropped). Both processes are this console's own, so pickle is safe
+    here (the recorder's writer, a peer of another kind, gets marshal only).
 
     ``multiprocessing.Queue`` pickles and writes in a feeder thread; when the OS preempts
     that thread while it holds the GIL, the real-time loop waits for the GIL (a priority
@@ -172,28 +175,25 @@ class _FrameWriter:
             import fcntl
 
             fcntl.fcntl(self._fd, 1031, 1 << 20)  # F_SETPIPE_SZ: 1 MiB of slack (Linux)
-        os.set_blocking(self._fd, False)
-        self._pending = memoryview(b"")
+        self._out = FrameWriter(self._fd)  # non-blocking
 
     def put(self, item: Any) -> bool:
         """Send ``item`` unless an earlier frame still waits for room (then drop it)."""
-        if self._pending and not self._flush():
+        if self._out.pending and not self._flush():
             return False
-        blob = pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL)
-        self._pending = memoryview(_FRAME_LEN.pack(len(blob)) + blob)
+        self._out.put(_PICKLED, pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL))
         self._flush()
         return True
 
     def send(self, item: Any) -> None:
         """Send ``item`` after anything pending, never dropping it: what the pipe does not
         take now waits for the next ``send`` or ``flush``."""
-        blob = pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL)
-        self._pending = memoryview(bytes(self._pending) + _FRAME_LEN.pack(len(blob)) + blob)
+        self._out.put(_PICKLED, pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL))
         self._flush()
 
     def flush(self) -> None:
         """Write what the pipe takes of the pending frames (non-blocking)."""
-        if self._pending:
+        if self._out.pending:
             self._flush()
 
     def close(self) -> None:
@@ -208,33 +208,37 @@ class _FrameWriter:
         while not self.put(item):  # False while an earlier frame still waits for room
             if time.monotonic() > end:
                 return
-            select.select([], [self._fd], [], 0.05)
-        while self._pending and not self._flush() and time.monotonic() < end:
-            select.select([], [self._fd], [], 0.05)
+            self._out.wait_writable(0.05)
+        while self._out.pending and not self._flush() and time.monotonic() < end:
+            self._out.wait_writable(0.05)
 
     def _flush(self) -> bool:
+        """Write what the pipe takes; True when nothing is left pending."""
         try:
-            k = os.write(self._fd, self._pending)
+            while self._out.pending:
+                self._out.write()
         except BlockingIOError:
             return False
         except OSError:  # the UI is gone; the parent check ends the loop
-            self._pending = memoryview(b"")
-            return True
-        self._pending = self._pending[k:]
-        return not self._pending
+            self._out.discard()
+        return True
 
 
 class _FrameReader:
-    """A pipe's reading end (the UI's snapshots, the engine's commands): every whole frame
-    read so far, without blocking. ``eof``: the writing end is closed."""
+    """A pipe's reading end (the UI's snapshots, the engine's commands): every whole
+    ``console.framing`` frame read so far, unpickled, without blocking. ``eof``: the
+    writing end is closed."""
 
     def __init__(self, conn: Any) -> None:
         """``conn``: a file descriptor or an object with ``fileno()``."""
         self._conn = conn
         self._fd = conn if isinstance(conn, int) else conn.fileno()
-        os.set_blocking(self._fd, False)
-        self._buf = bytearray()
-        self.eof = False
+        self._in = FrameReader(self._fd)  # non-blocking
+
+    @property
+    def eof(self) -> bool:
+        """The writer closed its end (frames read before may still be taken)."""
+        return self._in.eof
 
     def fileno(self) -> int:
         """The descriptor read (-1 once closed)."""
@@ -249,24 +253,15 @@ class _FrameReader:
 
     def items(self) -> list[Any]:
         """The frames that arrived since the last call (oldest first)."""
+        out = []
         while self._fd >= 0:
             try:
-                chunk = os.read(self._fd, 1 << 20)
-            except (BlockingIOError, OSError):
+                frame = self._in.next(0.0)
+            except OSError:
                 break
-            if not chunk:  # the other side closed its end
-                self.eof = True
+            if frame is None:
                 break
-            self._buf += chunk
-        out = []
-        buf, pos = self._buf, 0
-        while len(buf) - pos >= 4:
-            (n,) = _FRAME_LEN.unpack_from(buf, pos)
-            if len(buf) - pos - 4 < n:
-                break
-            out.append(pickle.loads(buf[pos + 4:pos + 4 + n]))
-            pos += 4 + n
-        del buf[:pos]
+            out.append(pickle.loads(frame[1]))
         return out
 
 
