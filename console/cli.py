@@ -15,6 +15,7 @@ import signal
 import sys
 import threading
 from collections.abc import Sequence
+from typing import Any
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_LATCHED, EXIT_RECORDING = 0, 1, 2, 3, 4
 EXIT_SIGINT, EXIT_SIGTERM = 130, 143
@@ -247,8 +248,9 @@ def build_parser(argv: Sequence[str], registry: object = None) -> argparse.Argum
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     wanted = _wanted(argv)
     for name, help_text in CORE_COMMANDS.items():
-        extra = {"epilog": RUN_EXIT_CODES,
-                 "formatter_class": argparse.RawDescriptionHelpFormatter} if name == "run" else {}
+        extra: dict[str, Any] = {
+            "epilog": RUN_EXIT_CODES, "formatter_class": argparse.RawDescriptionHelpFormatter,
+        } if name == "run" else {}
         p = sub.add_parser(name, help=help_text, description=help_text, **extra)
         _add_common(p)
         if name in CORE:

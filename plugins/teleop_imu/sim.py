@@ -35,6 +35,7 @@ a session, driving through the scheme, clutching); ``ImuSimSource`` only runs it
 from __future__ import annotations
 
 import collections
+from typing import Any
 
 import numpy as np
 
@@ -81,7 +82,7 @@ class SimOperator:
         self.t0_ns = 0
         self.events: list[ModeEvent] = []
         self._views: collections.deque = collections.deque()
-        self.seen: tuple | None = None
+        self.seen: Any = None  # (t_ns, eef position, rotation, TaskView) once seen
         """The view the person sees now: (t_ns, EEF position, EEF rotation, TaskView)."""
         self._clock_offset = 0  # engine time - the views' robot time (ns)
         self._efference: collections.deque = collections.deque()

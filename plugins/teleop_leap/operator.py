@@ -339,8 +339,9 @@ class SimOperator:
             self._start_gesture(Gesture.CLUTCH, t, self.resume_mode)
             return self._record(t_ns, np.zeros(3), v)
         if plan.gesture:
-            goal = {Gesture.OPEN_GRIPPER: "gripper:open",
-                    Gesture.CLOSE_GRIPPER: "gripper:closed"}.get(plan.gesture, "")
+            goals: dict[int, str] = {Gesture.OPEN_GRIPPER: "gripper:open",
+                                     Gesture.CLOSE_GRIPPER: "gripper:closed"}
+            goal = goals.get(plan.gesture, "")
             self._start_gesture(plan.gesture, t, goal)
             return self._record(t_ns, np.zeros(3), v)
         want = plan.mode
