@@ -9,12 +9,14 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	@test -x $(VENV)/bin/python || $(PY) -m venv $(VENV) || python3 -m venv $(VENV)
 	$(VENV)/bin/python -m pip install -q --upgrade pip
-	$(VENV)/bin/python -m pip install -q -e '.[test]'
+	$(VENV)/bin/python -m pip install -q -e '.[all,test]'
 	@touch $(STAMP)
 
 console: $(STAMP)
 	$(VENV)/bin/teleop console
 
+# mypy (settings in pyproject.toml) joins `test` between ruff and pytest once `mypy` is
+# clean on main: run `$(VENV)/bin/mypy` meanwhile.
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/python -m pytest -q

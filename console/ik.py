@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from console.extras import require
 from console.kinematics.linalg import is_positive_definite, spd_solve, sym_eigvals
 from console.kinematics.se3 import log_so3
 from console.types import frozen
@@ -167,7 +168,7 @@ def _dls(jac: np.ndarray, twist: np.ndarray, x: np.ndarray | None, sigma_eps: fl
         solvable = smin > 1e-12 or lam > 0.0
     # undamped with full column rank, J⁺J = I: the null-space term vanishes
     null_space = x is not None and (lam > 0.0 or wide)
-    rhs = np.array((twist, jac.dot(x))).T if null_space else twist
+    rhs = np.array((twist, jac.dot(x))).T if null_space and x is not None else twist
     if not wide:
         rhs = jac_t.dot(rhs)
     z = spd_solve(g + (lam * lam) * eye if lam > 0.0 else g, rhs) if solvable else None
@@ -295,8 +296,7 @@ class ArmKinematics:
         ``pinocchio.buildModelFromMJCF`` reads the same file MuJoCo simulates; free
         bodies (task objects) are not part of the kinematic tree.
         """
-        import pinocchio as pin
-
+        pin = require("pinocchio", "teleop-console[mujoco]")
         full = pin.buildModelFromMJCF(str(path))
         missing = [j for j in joints if not full.existJointName(j)]
         if missing:

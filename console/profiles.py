@@ -54,7 +54,6 @@ keys (``<scale>_down`` / ``<scale>_up``) come from its ``scale_specs``; ``[ui.ke
 remaps both."""
 
 PLUGIN_SECTIONS = {"mapper": "mapper", "backend": "backend", "task": "task"}
-MULTI_SECTIONS = {"input": "input", "feedback": "feedback"}
 FIXED_SECTIONS = {"operator": OPERATOR_OPTIONS, "engine": ENGINE_OPTIONS,
                   "safety": SAFETY_OPTIONS}
 ALL_SECTIONS = [*FIXED_SECTIONS, "input", "mapper", "backend", "task", "feedback", "ui"]
@@ -424,7 +423,7 @@ class _Validator:
         if not isinstance(data.get("input"), dict) or not data["input"]:
             self.err(("input",), "at least one input source is needed: a table [input.<role>] "
                      "with plugin = \"...\"")
-        specs = {}
+        specs: dict[str, Any] = {}  # section -> PluginSpec (None only with a problem)
         for section in PLUGIN_SECTIONS:
             if section not in data:
                 self.err((), f"missing section [{section}] (with plugin = \"...\")")

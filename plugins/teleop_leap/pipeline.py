@@ -188,9 +188,10 @@ class HandPipeline:
                 self.rejected_since, self.accepted = None, True
             elif self.rejected_since is None:
                 self.rejected_since = t_ns
+            p0 = self.classifier.p0
+            assert p0 is not None  # a trained classifier has its threshold
             reading = GestureReading(label, ENROLL_HINT if self.hint_due(t_ns) else
-                                     self.classifier.name(label), ll,
-                                     float(self.classifier.p0),
+                                     self.classifier.name(label), ll, float(p0),
                                      self.debouncer.count if label else 0,
                                      self.debouncer.frames)
             values["left_present"] = np.array(1.0)

@@ -31,6 +31,7 @@ from console import (
     Sample,
     SourceHealth,
     TaskView,
+    require,
 )
 from teleop_leap.gestures import GestureClassifier
 from teleop_leap.operator import OperatorParams, Seen, SimOperator
@@ -304,6 +305,7 @@ class LeapWsSource(_HandsSource):
         problem = url_problem(str(self.opts["url"]), bool(self.opts["allow_remote"]))
         if problem:
             raise DeviceError(f"leap-ws.url {problem}")
+        require("websockets", "teleop-console[leap]")
         self._load()
         self._lock = threading.Lock()
         self._newest: HandFrame | None = None
@@ -321,8 +323,8 @@ class LeapWsSource(_HandsSource):
         self._stop = threading.Event()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._last_frame_mono = time.monotonic()
-        self._thread = threading.Thread(target=self._run, name=f"leap-ws {self.context.role}",
-                                        daemon=True)
+        self._thread: threading.Thread | None = threading.Thread(
+            target=self._run, name=f"leap-ws {self.context.role}", daemon=True)
         self._thread.start()
 
     def close(self) -> None:
