@@ -314,7 +314,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 raise ConsoleError(f"`teleop {args.command}` is not available: {exc}") from None
             return int(module.run(args) or 0)
         _, _, run, pkg = args.registry.commands[args.command]
-        return int(_plugin_command(args.command, pkg, "run", run, args) or 0)
+        code = _plugin_command(args.command, pkg, "run", run, args)
+        return int(code) if isinstance(code, int) else 0
     except ProfileError as exc:
         for line in exc.problems:
             print(line, file=sys.stderr)

@@ -144,7 +144,7 @@ class Registry:
             raise PluginError(f"{package}: {cls.__name__} must declare a name and a description")
         if not all(isinstance(o, Option) for o in cls.options):
             raise PluginError(f"{package}: {cls.__name__}.options must be Option instances")
-        if kind == "mapper" and (problem := specs_problem(cls.scale_specs)):
+        if kind == "mapper" and (problem := specs_problem(cls.scale_specs)):  # type: ignore[attr-defined]
             raise PluginError(f"{package}: {cls.__name__}: {problem}")
         old = self.plugins[kind].get(cls.name)
         if old is not None and old.cls is not cls:

@@ -103,7 +103,7 @@ class TeleopApp(App[int]):
     CSS_PATH = "console.tcss"
     TITLE = "teleop console"
     ENABLE_COMMAND_PALETTE = False
-    BINDINGS = _core_bindings()
+    BINDINGS = [*_core_bindings()]  # a list display: typed as App's own BINDINGS
 
     def __init__(self, profile: Profile | str | Path | None = None, *,
                  engine: str | EngineHandle = "process", seed: int | None = None,

@@ -41,6 +41,7 @@ class Outputs:
     _scales: Any  # Session._scales
     _scale_label: Any  # Session._scale_label
     validity: Any  # Session.validity
+    feedback: dict[str, tuple[float, float, float]]  # Session.feedback
     _loop_core: Any  # Session._loop_core
     state: Any
     task: Any

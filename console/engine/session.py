@@ -488,7 +488,8 @@ class Session(Guarded, Outputs):
             fb = self._call(self._name(sink), sink.feed, new_state.force, new_state.torque,
                             self.safety, expect=Feedback)
             if fb is not None:
-                self.feedback[role] = tuple(float(x) for x in fb.vibration_hz)
+                x, y, z = (float(v) for v in fb.vibration_hz)
+                self.feedback[role] = (x, y, z)
         if self.feedback:
             self.vibration = next(iter(self.feedback.values()))
 

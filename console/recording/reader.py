@@ -218,7 +218,7 @@ class Recording:
             with contextlib.suppress(ValueError, TypeError, AttributeError):
                 first = next(iter(json.loads(self.session.get("effective_profile", "{}"))
                                   .get("feedback", {})), "")
-        out: dict[str, list[tuple[int, list[float]]]] = {}
+        out: dict[str, list[tuple[int, Any]]] = {}
         for m in self.messages(["/feedback/vibration"]):
             role = m.payload.get("sink") or first or "feedback"
             out.setdefault(str(role), []).append((m.log_time_ns, m.payload.get("vibration_hz")))

@@ -353,7 +353,9 @@ class ImuLslSource(InputSource):
                             corr_at = now - 4.5   # try again in 0.5 s
                     lsl_t = float(stamps[-1]) + feed.correction_s
                     offset = pylsl.local_clock() - lsl_t
-                    values = feed.layout.split(rows[-1])
+                    layout = feed.layout
+                    assert layout is not None  # set when the inlet was made
+                    values = layout.split(rows[-1])
                     with self._lock:
                         feed.values = values
                         feed.lsl_t = lsl_t
@@ -437,7 +439,7 @@ class ImuLslSource(InputSource):
             for f in feeds:
                 self._drops += max(0, f.seq - f.read_seq - 1)
                 f.read_seq = f.seq
-            parts = {seg: v for f in feeds for seg, v in f.values.items()}
+            parts = {seg: v for f in feeds for seg, v in (f.values or {}).items()}
             lsl_t = min(f.lsl_t for f in feeds)
             events = tuple(self._events)
             self._events.clear()

@@ -205,7 +205,8 @@ class HandPipeline:
             values["left_present"] = np.array(0.0)
             if left is not None:
                 reading = GestureReading(0, NO_FINGER_DATA, math.nan,
-                                         float(self.classifier.p0), 0, self.debouncer.frames)
+                                         float(self.classifier.p0 or math.nan), 0,
+                                         self.debouncer.frames)
         right = frame.right
         if right is not None:
             self.right_ns = t_ns
