@@ -246,6 +246,18 @@ class RobotBackend(Plugin, abc.ABC):
         """Advance by ``dt`` seconds (simulation) or wait for the robot's cycle (real)."""
 
     @abc.abstractmethod
+    def hold(self) -> None:
+        """Command zero motion now, and keep it until ``send`` brings a zero twist.
+
+        Safe to call from any thread, also while ``step`` runs in another thread, and
+        idempotent: the engine's watchdog calls it from its own thread when the loop hangs,
+        so it must not wait for the loop (no lock the loop holds across a step). A
+        simulated robot stops at once (no further motion beyond the step under way); a
+        real one maps it to its controller's stop with the deceleration it allows (UR
+        RTDE: ``speedStop``, then ``servoStop``).
+        """
+
+    @abc.abstractmethod
     def state(self) -> RobotState:
         """The state after the last step."""
 

@@ -59,6 +59,10 @@ SAFETY_OPTIONS = (
            "headless and in-process engines allow at least 0.25 s; in a real-time loop, "
            "time the machine kept the call from its CPU is a stall, not a hang",
            min=0.0005, max=10.0),
+    Option("watchdog_s", "float", 0.0, "no tick completed for this long latches PLUGIN_FAULT "
+           "and holds the backend, seen from a thread of its own while the call hangs (s); "
+           "0 = 2 periods + plugin_timeout_s; headless and in-process engines allow at least "
+           "0.25 s", min=0.0, max=10.0),
 )
 """What the ``[safety]`` profile section accepts."""
 
@@ -80,6 +84,7 @@ class SafetyConfig:
     cond_halt: float = 30.0
     joint_margin_rad: float = 0.1
     plugin_timeout_s: float = 0.02
+    watchdog_s: float = 0.0
 
     @classmethod
     def from_options(cls, opts: dict) -> SafetyConfig:
@@ -140,6 +145,11 @@ def _clip3(x: list[float], i: int, limit: float) -> None:
         x[i], x[i + 1], x[i + 2] = a * k, b * k, c * k
 
 
+def _sq3(x: list[float], i: int) -> float:
+    """Squared norm of ``x[i:i+3]``."""
+    return x[i] * x[i] + x[i + 1] * x[i + 1] + x[i + 2] * x[i + 2]
+
+
 def _toward3(p: list[float], t: list[float], i: int, limit: float) -> tuple[float, ...]:
     """``p[i:i+3]`` moved toward ``t[i:i+3]`` by a step of norm at most ``limit``."""
     a, b, c = t[i] - p[i], t[i + 1] - p[i + 1], t[i + 2] - p[i + 2]
@@ -164,10 +174,13 @@ class Governor:
         limits: the backend's joint and workspace limits.
         jacobian_at: the backend's TCP Jacobian at a joint configuration (for the
             singularity direction test), or None for backends without an arm.
+        period_s: the nominal tick period (s): a ``dt`` longer than it (a late tick) lets
+            the output fall faster toward a stop, never rise faster (None: no cap).
     """
 
     def __init__(self, config: SafetyConfig, limits: Limits,
-                 jacobian_at: Callable[[np.ndarray], np.ndarray | None] | None = None) -> None:
+                 jacobian_at: Callable[[np.ndarray], np.ndarray | None] | None = None, *,
+                 period_s: float | None = None) -> None:
         bind_lapack()
         self.config = config
         self.limits = limits
@@ -187,6 +200,8 @@ class Governor:
         self._latched_frozen: frozenset[Status] = frozenset()  # the same, for the status
         self.reasons: dict[Status, str] = {}
         self.previous = [0.0] * 6
+        self._period_s = math.inf if period_s is None else float(period_s)
+        self._held = False  # the backend was held (``hold``): the ramp restarts from zero
         self._hold_after_recover = False
         self._anchor: tuple[np.ndarray, float, float] | None = None  # J₀, σ_min₀, σ_max₀
 
@@ -197,8 +212,16 @@ class Governor:
         self._latched_frozen = frozenset(self.latched)
         self.reasons.setdefault(code, reason or _MESSAGES[code])
 
+    def hold(self, code: Status, reason: str) -> None:
+        """Latch ``code`` with the output already at zero: the backend has been commanded
+        to hold (``RobotBackend.hold``), so no later tick ramps it up again. Safe to call
+        from another thread than the loop's (the watchdog's)."""
+        self._held = True
+        self.latch(code, reason)
+
     def recover(self) -> None:
         """Operator recover: clear latches; hold still until the command comes to rest."""
+        self._held = False
         self.latched.clear()
         self._latched_frozen = frozenset()
         self.reasons.clear()
@@ -216,7 +239,8 @@ class Governor:
         Args:
             twist: the mapper's command ``[ω, v]`` at the TCP in ``B``.
             state: the robot state the command applies to.
-            dt: tick period (s).
+            dt: the time since the previous tick (s): the acceleration limits hold per
+                unit of time, so a late tick slows a stop's output further, never less.
             input_age_s: age of the newest motion sample (s).
             input_problem: non-empty when an input sample was invalid (why).
         """
@@ -393,9 +417,14 @@ class Governor:
         return tw
 
     def _accelerate(self, target: list[float], dt: float) -> np.ndarray:
-        """Move from the previous output toward ``target`` within the acceleration limits."""
+        """Move from the previous output toward ``target`` within the acceleration limits
+        over ``dt``; from zero once the backend was held. A ``dt`` past the period (a late
+        tick) counts in full where the speed falls, only up to the period where it rises."""
         c = self.config
-        prev = self.previous
-        self.previous = out = [*_toward3(prev, target, 0, c.max_angular_accel * dt),
-                               *_toward3(prev, target, 3, c.max_linear_accel * dt)]
+        prev = [0.0] * 6 if self._held else self.previous
+        up = min(dt, self._period_s)
+        ang = dt if _sq3(target, 0) <= _sq3(prev, 0) else up
+        lin = dt if _sq3(target, 3) <= _sq3(prev, 3) else up
+        self.previous = out = [*_toward3(prev, target, 0, c.max_angular_accel * ang),
+                               *_toward3(prev, target, 3, c.max_linear_accel * lin)]
         return np.array(out)

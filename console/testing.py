@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import fields
@@ -285,9 +286,57 @@ def check_backend(cls: type[RobotBackend]) -> None:
     after = backend.state()
     assert _finite_state(after)
     assert np.linalg.norm(after.position - held.position) < 1e-3, "a NaN command moved the robot"
+    check_hold(backend)
     check_attachments(backend)
     backend.close()
     backend.close()
+
+
+HOLD_SPEED = 0.05
+"""The TCP speed ``check_hold`` holds from (m/s)."""
+
+
+def check_hold(backend: RobotBackend, dt: float = 0.002) -> None:
+    """``hold()`` from another thread while a loop steps at ``HOLD_SPEED``: beyond the
+    step under way (and one more, for a physics backend's servo) the TCP moves no more
+    than 2 % of what it travelled over as many steps before; twice is harmless; the hold
+    lasts through non-zero sends until a zero twist, and then motion resumes."""
+    backend.home(TaskSetup())
+    moving = Command(np.array([0.0, 0.0, 0.0, HOLD_SPEED, 0.0, 0.0]))
+    backend.send(moving)
+    path: list[np.ndarray] = []
+    at: list[int] = []
+    run = 80
+
+    def loop() -> None:
+        for _ in range(run):
+            backend.step(dt)
+            path.append(backend.state().position.copy())
+            if at:
+                backend.send(moving)  # a late tick's stale command: the hold keeps
+            time.sleep(0)
+
+    thread = threading.Thread(target=loop)
+    thread.start()
+    while len(path) < 30 and thread.is_alive():
+        time.sleep(1e-4)
+    at.append(len(path))
+    backend.hold()
+    backend.hold()
+    thread.join()
+    k = at[0] + 2  # the step under way when hold() came, and one after it
+    assert len(path) == run and k + 10 < run, (len(path), k)
+    after = float(np.linalg.norm(path[-1] - path[k]))
+    before = float(np.linalg.norm(path[k - 2] - path[max(k - 2 - (run - k), 0)]))
+    assert before > 0.5 * HOLD_SPEED * dt * min(run - k, k - 2), (before, "did not move")
+    assert after <= 0.02 * before, f"{type(backend).name}: moved {after:.2e} m after hold()"
+    backend.send(Command.hold())
+    backend.send(moving)
+    start = backend.state().position.copy()
+    for _ in range(20):
+        backend.step(dt)
+    assert np.linalg.norm(backend.state().position - start) > 0.5 * HOLD_SPEED * dt * 20 * 0.5, \
+        "no motion after the hold was released by a zero twist"
 
 
 def check_task(cls: type[Task]) -> None:

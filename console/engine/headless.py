@@ -33,7 +33,8 @@ def run_headless(profile: Profile, *, seed: int | None = None, task: str | None 
     if operator:
         profile = profile.with_operator(operator, registry)
     session = Session(profile, seed=seed, record=record, realtime=realtime,
-                      registry=registry, recorded=recorded, overwrite=overwrite)
+                      registry=registry, recorded=recorded, overwrite=overwrite,
+                      own_process=realtime)  # a real-time run has its process to itself
     try:
         session.open()
         if realtime:

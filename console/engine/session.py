@@ -12,9 +12,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import gc
 import math
-import os
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import replace
@@ -29,9 +27,11 @@ except ImportError:  # pragma: no cover - not Linux
     RUSAGE_THREAD = None
 
 from console.engine.commands import CommandKind, OperatorCommand
+from console.engine.loop import Loop
 from console.engine.outputs import RING, Outputs
-from console.engine.realtime import IdleLatencyRequest, claim_core, claim_fifo, loop_core
+from console.engine.realtime import IdleLatencyRequest
 from console.engine.sinks import log_other_sinks
+from console.engine.watchdog import Watchdog, drain_events, latch_and_hold, run_watched
 from console.errors import ConsoleError, EngineError
 from console.interfaces import InputSource, Mapper, PluginContext, Task
 from console.modes import ModeMachine
@@ -74,7 +74,7 @@ def _valid_command(cmd: Any) -> bool:
         return False
 
 
-class Session(Outputs):
+class Session(Outputs, Loop):
     """One profile's plugins wired into the loop.
 
     Args:
@@ -105,6 +105,11 @@ class Session(Outputs):
         self.realtime = realtime
         self.hang_s = profile.safety.plugin_timeout_s if own_process else max(
             profile.safety.plugin_timeout_s, SHARED_HANG_FLOOR_S)
+        watch_s = profile.safety.watchdog_s or 2 * self.period_s + profile.safety.plugin_timeout_s
+        self.watchdog = Watchdog(watch_s if own_process else max(watch_s, SHARED_HANG_FLOOR_S),
+                                 lambda reason: latch_and_hold(self, reason))
+        self.abandoned = False
+        """A latched loop that did not come back was left behind (``run_watched``)."""
         effective = profile.effective()
         base = PluginContext(seed=self.seed, period_s=self.period_s, user_dir=user_dir(),
                              profile_name=profile.name, profile=effective,
@@ -181,7 +186,9 @@ class Session(Outputs):
         self._opened = True
         self.backend.open()
         limits = self.backend.limits()
-        self.governor = Governor(self.profile.safety, limits, self.backend.jacobian)
+        self.governor = Governor(self.profile.safety, limits, self.backend.jacobian,
+                                 period_s=self.period_s)
+        self.watchdog.start()
         self._workspace = None if limits.workspace_min.size != 3 else (
             tuple(float(x) for x in limits.workspace_min),
             tuple(float(x) for x in limits.workspace_max))
@@ -207,6 +214,8 @@ class Session(Outputs):
         self._opened = False
         if self.trial_running:
             self.stop_trial()
+        self.watchdog.stop()
+        drain_events(self)
         self._command_zero()
         for plugin in [*self.sources.values(), *self.sinks.values(), self.backend,
                        *(self._kb or ())[:1]]:
@@ -279,12 +288,16 @@ class Session(Outputs):
 
     def _call(self, who: str, fn: Callable, *args: Any, fallback: Any = None) -> Any:
         """Run a plugin method; an exception or a hang latches PLUGIN_FAULT."""
+        wd = self.watchdog
         t0 = _clock()
+        wd.call = (who, fn, t0)  # what the watchdog names if the call hangs
         try:
             out = fn(*args)
         except Exception as exc:
+            wd.call = None
             self._fault(f"{who} raised {type(exc).__name__}: {exc}")
             return fallback
+        wd.call = None
         elapsed = _clock() - t0
         if elapsed > self.hang_s:
             self._overran(who, elapsed)
@@ -319,7 +332,11 @@ class Session(Outputs):
                 self._log_event("stall", {"call": who, "elapsed_ms": elapsed * 1e3,
                                           "cpu_ms": cpu_s * 1e3})
                 return
-        self._fault(f"{who} hung {elapsed * 1e3:.1f} ms (> {self.hang_s * 1e3:.1f} ms{why})")
+        reason = f"{who} hung {elapsed * 1e3:.1f} ms (> {self.hang_s * 1e3:.1f} ms{why})"
+        if self.watchdog.latched_at is not None:  # it latched first; now the whole story
+            self.governor.reasons[Status.PLUGIN_FAULT] = reason
+            self._log_event("plugin_fault", {"reason": reason})
+        self._fault(reason)
 
     def _fault(self, reason: str) -> None:
         assert self.governor is not None
@@ -328,20 +345,35 @@ class Session(Outputs):
             self._log_event("plugin_fault", {"reason": reason})
         self.governor.latch(Status.PLUGIN_FAULT, reason)
 
-    def tick(self, now_ns: int) -> None:
-        """One control period at engine time ``now_ns``: the ``STAGES`` in order."""
+    def tick(self, now_ns: int, dt_s: float | None = None) -> None:
+        """One control period at engine time ``now_ns``: the ``STAGES`` in order.
+        ``dt_s``: the time since the previous tick began (s; real time), which the governor
+        limits acceleration over (None: the period)."""
         assert self.governor is not None and self.state is not None
         t_start = time.perf_counter_ns()
+        wd = self.watchdog
+        if wd.pending:
+            drain_events(self)
         self.now_ns = now_ns
         state, dt = self.state, self.period_s
+        wd.stage = "inputs"
         events, age, problem = self._inputs(now_ns, state)
+        wd.stage = "fsm"
         self._fsm(events, now_ns, age, state)
+        wd.stage = "mapper"
         cmd, gripper = self._map(state, dt)
-        governed = self._govern(cmd, gripper, state, dt, age, problem)
+        wd.stage = "governor"
+        governed = self._govern(cmd, gripper, state, dt_s or dt, age, problem)
+        wd.stage = "backend"
         new_state = self._robot(governed, state, dt)
+        wd.stage = "task"
         self._feed(new_state, events)
+        wd.stage = "record"
         self._record(now_ns, cmd, governed, new_state)
-        self.tick_ns[self.ticks % RING] = time.perf_counter_ns() - t_start
+        wd.stage = ""
+        t_end = time.perf_counter_ns()
+        wd.done = t_end * 1e-9  # the watchdog's clock: perf_counter (s)
+        self.tick_ns[self.ticks % RING] = t_end - t_start
         self.ticks += 1
 
     def _timed(self, name: str, stage: Callable) -> Callable:
@@ -462,7 +494,7 @@ class Session(Outputs):
         """The per-tick channels as one record; /tf every 10th tick. A failed recording
         holds the robot."""
         rec = self.recorder
-        if rec is not None:
+        if rec is not None and not self.abandoned:  # (left behind: the caller closed it)
             rec.log_tick(now_ns, cmd, governed, self.safety.code, new_state,
                          self.vibration if self.sinks else None, self.ticks % 10 == 0)
             if len(self.feedback) > 1:
@@ -595,100 +627,29 @@ class Session(Outputs):
 
     def run(self, *, duration_s: float | None = None,
             stop: Callable[[], bool] | None = None) -> None:
-        """Run one trial to its end (task done, ``duration_s``, ``max_trial_s`` or ``stop()``
-        polled once per tick)."""
+        """Run one trial to its end: task done, ``duration_s`` or ``max_trial_s`` (real
+        time: wall seconds; else simulated), ``stop()`` (polled once per tick), or a latched
+        PLUGIN_FAULT once the robot has stopped. Real time: the loop runs in a thread of its
+        own (``run_watched``), and this returns at most ``EXIT_GRACE_S`` after the watchdog
+        latched even when the hung call never returns."""
         limit_s = duration_s if duration_s is not None else self.profile.engine["max_trial_s"]
         limit_ticks = max(1, int(round(limit_s / self.period_s)))
         self.start_trial()
         if self.realtime:
-            self.run_realtime(until=lambda: self.task_done or self.ticks >= limit_ticks or bool(
-                stop and stop()))
+            t_end = time.monotonic() + limit_s
+            run_watched(self, lambda: self.task_done or self._fault_stopped() or (
+                time.monotonic() >= t_end) or bool(stop and stop()))
         else:
-            while not self.task_done and self.ticks < limit_ticks and not (stop and stop()):
-                self.tick(self.ticks * self.period_ns)
+            self.watchdog.arm()
+            try:
+                while not self.task_done and self.ticks < limit_ticks and not (
+                        stop and stop()) and not self._fault_stopped():
+                    self.tick(self.ticks * self.period_ns)
+            finally:
+                self.watchdog.disarm()
         self.stop_trial()
 
-    def claim_loop_thread(self, *, alone: bool = False) -> str:
-        """Give the calling thread a real-time loop's scheduling; say what it got.
-
-        The thread keeps to one CPU core, ``core`` (other processes, the UI's
-        included, keep to the others) and asks for ``SCHED_FIFO`` at ``engine.rt_priority``, as
-        ros2_control's controller manager does, so a wake-up at the deadline preempts
-        whatever else the core runs. Without the privilege (``CAP_SYS_NICE`` or an
-        ``rtprio`` limit) the loop keeps normal scheduling and the note says so; it is also
-        added to the session's events. With ``alone`` (the process engine) every other
-        thread of this process and of its child processes (the recording's writer, native
-        library threads) moves to the remaining cores first, so the loop has its core to
-        itself. While the session is open (until ``close()``) the core holds an
-        ``IdleLatencyRequest`` of ``engine.rt_idle_latency_us`` (-1: none). Linux only;
-        elsewhere nothing changes.
-        """
-        notes = []
-        cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
-        core = self._loop_core()
-        if cores and core not in cores:
-            raise EngineError(f"the loop's core {core} is not one of its thread's cores {cores}")
-        others = [c for c in cores if c != core]
-        latency = int(self.profile.engine["rt_idle_latency_us"])
-        if cores and latency >= 0 and self._idle_request is None:
-            # before the moves below, so its guard process moves with the other children
-            self._idle_request = IdleLatencyRequest(core, latency)
-        notes.append(claim_core(core, others, alone=alone))
-        if self._idle_request is not None:
-            notes.append(self._idle_request.note)
-        notes.append(claim_fifo(int(self.profile.engine["rt_priority"])))
-        notes = [n for n in notes if n]
-        note = ", ".join(notes)
-        if note:
-            self.events.append(f"engine: {note}")
-        return note
-
-    def _loop_core(self) -> int:
-        """``core``, or ``loop_core``'s choice among this thread's cores (kept in ``core``;
-        -1 where the platform has no affinity)."""
-        if self.core is None:
-            if not hasattr(os, "sched_getaffinity"):
-                return -1
-            self.core = loop_core(os.sched_getaffinity(0))
-        return self.core
-
-    def run_realtime(self, until: Callable[[], bool], *,
-                     between: Callable[[], None] | None = None) -> None:
-        """Tick on absolute deadlines until ``until()``; ``between()`` runs after each tick.
-
-        A period that ends past its deadline counts in ``deadline_misses`` and is kept, with
-        where its time went, in ``misses``. While the loop runs, the objects that exist when
-        it starts (modules, plugins, models) are frozen out of the garbage collector
-        (``gc.freeze``, after a collection), so a full collection scans only what the loop
-        made since: in the console's engine process an unfrozen one took ≈ 15 ms about once
-        a minute, a missed deadline each time."""
-        gc.collect()
-        gc.freeze()
-        try:
-            t0 = time.monotonic_ns()
-            k = 0
-            while not until():
-                start = t0 + k * self.period_ns
-                deadline = start + self.period_ns
-                t_tick = time.monotonic_ns()
-                if RUSAGE_THREAD is not None:
-                    self._tick_usage = getrusage(RUSAGE_THREAD)
-                self.tick(t_tick)
-                t_between = time.monotonic_ns()
-                if between is not None:
-                    between()
-                k += 1
-                now = time.monotonic_ns()
-                if now > deadline:
-                    self.deadline_misses += 1
-                    self.misses.append(DeadlineMiss(now, (now - deadline) / 1e3,
-                                                    (t_tick - start) / 1e3,
-                                                    (t_between - t_tick) / 1e3,
-                                                    (now - t_between) / 1e3))
-                    behind = (now - deadline) // self.period_ns
-                    k += int(behind)  # skip the periods already lost; never burst to catch up
-                else:
-                    time.sleep((deadline - now) / 1e9)
-        finally:
-            self._tick_usage = None
-            gc.unfreeze()
+    def _fault_stopped(self) -> bool:
+        """PLUGIN_FAULT is latched and the governed output is zero."""
+        gov = self.governor
+        return Status.PLUGIN_FAULT in gov.latched and not any(gov.previous)

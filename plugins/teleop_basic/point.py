@@ -47,6 +47,7 @@ class PointBackend(RobotBackend):
         self._T[:3, 3] = self._home
         self._twist = np.zeros(6)
         self._cmd = Command.hold()
+        self._held = False
         self._opening = self.opts["gripper_stroke"]
         self._t_ns = 0
 
@@ -57,13 +58,22 @@ class PointBackend(RobotBackend):
         self._T[:3, 3] = self._home
         self._twist = np.zeros(6)
         self._cmd = Command.hold()
+        self._held = False
         self._opening = self.opts["gripper_stroke"]
         return self.state()
 
     def send(self, command: Command) -> None:
         tw = np.asarray(command.twist, dtype=float)
         ok = tw.shape == (6,) and np.all(np.isfinite(tw))
+        if ok and self._held:  # held: until the governor's stop arrives
+            self._held = bool(np.any(tw))
+            ok = not self._held
         self._cmd = command if ok else Command.hold(command.gripper)
+
+    def hold(self) -> None:
+        """Zero twist now (any thread); non-zero twists are ignored until a zero one."""
+        self._held = True
+        self._cmd = Command.hold(getattr(self, "_cmd", Command.hold()).gripper)
 
     def step(self, dt: float) -> None:
         if not (np.isfinite(dt) and dt > 0):

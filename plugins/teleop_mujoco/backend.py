@@ -203,6 +203,13 @@ class _ArmBackend(RobotBackend):
         if grip is not None:
             self._grip_goal = min(max(float(grip), 0.0), 1.0) * FINGER_STROKE_M
 
+    def hold(self) -> None:
+        """Zero twist now (any thread): the next physics substep holds the arm where it is
+        (the reference settles on the measured joints); non-zero twists are ignored until a
+        zero one arrives."""
+        self._hold = True
+        self._twist, self._moving = np.zeros(6), False
+
     def _raise_fault(self, message: str) -> None:
         self._fault = message
         self.faults.append((self.t_ns, message))

@@ -1,0 +1,203 @@
+"""The loop's watchdog: a thread that sees a hang while the hung call has not returned.
+
+The loop marks, at almost no cost (attribute stores), the plugin call it is in
+(``Watchdog.call = (who, method, t0)``, ``Session._call``), the tick's stage
+(``Watchdog.stage``) and each tick's end (``Watchdog.done``, ``perf_counter`` s). The
+watchdog's thread wakes every ``min(timeout_s / 4, WAKE_MAX_S)``; when no tick has ended
+for ``timeout_s`` it latches PLUGIN_FAULT naming the call and the stage, and commands the
+backend to hold (``RobotBackend.hold()``) — neither waits for the loop. The event goes to
+``pending``, a queue the loop thread (or ``Session.close``) drains into the recording.
+
+A loop thread kept from its CPU (runnable, waiting on the run queue: the machine ran
+other work) is stalled, not hung: the run-queue delay the kernel accounts to it
+(``/proc/self/task/<tid>/schedstat``) does not count against ``timeout_s``, as
+``Session._overran`` does not blame a plugin for it either.
+
+``run_watched`` runs a real-time loop in a daemon thread so its caller returns
+``EXIT_GRACE_S`` after a latch even when the hung call never returns.
+"""
+
+from __future__ import annotations
+
+import collections
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from console.types import Status
+
+WAKE_MAX_S = 0.005
+"""The watchdog thread's longest sleep between checks (s)."""
+EXIT_GRACE_S = 0.5
+"""How long ``run_watched`` waits, after a latch, for a loop that has not come back (s)."""
+
+_clock = time.perf_counter
+
+
+class Watchdog:
+    """Judges, from its own thread, whether the loop still completes ticks.
+
+    Args:
+        timeout_s: no tick completed for this long (s, wall time less run-queue delay) is
+            a hang.
+        on_hang: called from the watchdog's thread with the reason, once (latching).
+    """
+
+    def __init__(self, timeout_s: float, on_hang: Callable[[str], None]) -> None:
+        self.timeout_s = float(timeout_s)
+        self.call: tuple[str, Callable, float] | None = None
+        self.stage = ""
+        self.done = 0.0
+        self.armed = False
+        self.latched_at: float | None = None
+        """``perf_counter`` time (s) of the watchdog's latch (None: none yet)."""
+        self.hold_at: float | None = None
+        """``perf_counter`` time (s) when it called ``backend.hold()``."""
+        self.alarm: threading.Event | None = None
+        """Set at the latch (``run_watched`` waits on it, without polling)."""
+        self.pending: collections.deque[dict[str, Any]] = collections.deque()
+        """Events for the recording, appended here, drained by the loop's thread."""
+        self._on_hang = on_hang
+        self._wake = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._schedstat = ""
+
+    def start(self) -> None:
+        """Start the watchdog's thread (a daemon; idempotent)."""
+        if self._thread is None:
+            self._wake.clear()
+            self._thread = threading.Thread(target=self._watch, name="teleop-watchdog",
+                                            daemon=True)
+            self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the thread (idempotent)."""
+        thread, self._thread = self._thread, None
+        self.armed = False
+        if thread is not None:
+            self._wake.set()
+            thread.join(1.0)
+
+    def arm(self) -> None:
+        """Start judging the calling thread's loop (call it from the loop's thread)."""
+        self._schedstat = f"/proc/self/task/{threading.get_native_id()}/schedstat"
+        self.call = None
+        self.done = _clock()
+        self.armed = True
+
+    def disarm(self) -> None:
+        """Stop judging (the loop has ended)."""
+        self.armed = False
+
+    def _run_delay_s(self) -> float:
+        """The loop thread's run-queue wait so far (s); 0 where the kernel does not say."""
+        try:
+            with open(self._schedstat, "rb") as f:
+                return int(f.read().split()[1]) * 1e-9
+        except (OSError, ValueError, IndexError):
+            return 0.0
+
+    def _watch(self) -> None:
+        wake = min(self.timeout_s / 4, WAKE_MAX_S)
+        seen, delay0 = -1.0, 0.0
+        while not self._wake.wait(wake):
+            if not self.armed or self.latched_at is not None:
+                continue
+            done = self.done
+            if done != seen:  # a tick ended since the last look: a new baseline
+                seen, delay0 = done, self._run_delay_s()
+                continue
+            now = _clock()
+            if now - done <= self.timeout_s:
+                continue
+            if now - done - (self._run_delay_s() - delay0) <= self.timeout_s:
+                continue  # kept from the CPU: a stall (the loop counts it when it returns)
+            self.latched_at = now
+            self._on_hang(self._reason(now, done))
+            if self.alarm is not None:
+                self.alarm.set()
+
+    def _reason(self, now: float, done: float) -> str:
+        """What hung, where, for how long."""
+        call, stage = self.call, self.stage or "between ticks"
+        if call is None:
+            return (f"the loop hung ≥ {(now - done) * 1e3:.0f} ms in {stage} (no tick ended "
+                    f"for > {self.timeout_s * 1e3:.1f} ms; watchdog)")
+        who, fn, t0 = call
+        kind = who.split(".")[0]
+        name = getattr(getattr(fn, "__self__", None), "name", "") or "?"
+        method = getattr(fn, "__name__", "?")
+        label = f"{kind} {name}" if kind in ("mapper", "backend", "task") else f"{kind} ({name})"
+        return (f"{label} hung ≥ {(now - t0) * 1e3:.0f} ms in {method} (stage {stage}; "
+                f"no tick ended for > {self.timeout_s * 1e3:.1f} ms; watchdog)")
+
+
+def latch_and_hold(session: Any, reason: str) -> None:
+    """The watchdog's action (its thread): latch PLUGIN_FAULT with the ramp at zero, hold
+    the backend (a raising ``hold`` is itself recorded), queue the event."""
+    session.governor.hold(Status.PLUGIN_FAULT, reason)
+    event: dict[str, Any] = {"reason": reason, "watchdog": True,
+                             "at_ns": time.monotonic_ns()}
+    t0 = _clock()
+    try:
+        session.backend.hold()
+        event["hold"] = "ok"
+    except Exception as exc:
+        event["hold"] = f"raised {type(exc).__name__}: {exc}"
+    event["hold_ms"] = (_clock() - t0) * 1e3
+    session.watchdog.hold_at = t0
+    session.watchdog.pending.append(event)
+
+
+def run_watched(session: Any, until: Callable[[], bool]) -> None:
+    """``session.run_realtime(until)`` in a daemon thread; returns when the loop ends, or
+    ``EXIT_GRACE_S`` after the watchdog latched while the loop has not come back (the
+    session is then ``abandoned``: the loop ends when its call returns, if ever).
+
+    Raises:
+        what the loop raised (unless abandoned); an exception in the caller (Ctrl-C) asks
+        the loop to end and waits for it up to ``EXIT_GRACE_S`` first.
+    """
+    ended, wake = threading.Event(), threading.Event()  # wake: the loop ended, or a latch
+    errors: list[BaseException] = []
+    wd = session.watchdog
+    wd.alarm = wake
+
+    def loop() -> None:
+        try:
+            session.run_realtime(until=lambda: session.abandoned or until())
+        except BaseException as exc:  # handed to the caller's thread
+            if not session.abandoned:
+                errors.append(exc)
+        finally:
+            ended.set()
+            wake.set()
+
+    thread = threading.Thread(target=loop, name="teleop-loop", daemon=True)
+    thread.start()
+    try:  # no polling: another thread waking in the loop's process may delay it (GIL)
+        if wd.latched_at is None:
+            wake.wait()  # the loop ended, or the watchdog latched
+        latched = wd.latched_at
+        if latched is not None and not ended.wait(max(latched + EXIT_GRACE_S - _clock(), 0)):
+            session.abandoned = True
+    except BaseException:
+        session.abandoned = True
+        ended.wait(EXIT_GRACE_S)
+        raise
+    finally:
+        wd.alarm = None
+    if errors:
+        raise errors[0]
+
+
+def drain_events(session: Any) -> None:
+    """Move the watchdog's pending events into the session's events and recording (the
+    loop's thread, or ``close`` once the loop is stopped or left behind)."""
+    pending = session.watchdog.pending
+    while pending:
+        event = pending.popleft()
+        hold = "" if event["hold"] == "ok" else f"; backend.hold() {event['hold']}"
+        session.events.append(f"PLUGIN_FAULT: {event['reason']}{hold}")
+        session._log_event("plugin_fault", event)

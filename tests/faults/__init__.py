@@ -1,0 +1,2 @@
+"""Fault injection: small plugins that fail as a user's would, and tests driving real
+backends with them."""
