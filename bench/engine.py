@@ -20,6 +20,57 @@ from console.types import Command, TaskSetup
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def watchdog_cost(session: Session, tick_p50_us: float, n: int = 200_000) -> None:
+    """The loop's watchdog marks per tick (the stage names, the plugin calls, the tick's
+    end: what ``Session.tick`` and ``Session._call`` store), timed as the tick runs them,
+    and the watchdog thread's own CPU time per tick over a real-time second."""
+    calls = [0]
+    inner = session._call
+
+    def counting(*args, **kwargs):
+        calls[0] += 1
+        return inner(*args, **kwargs)
+
+    session._call = counting
+    for _ in range(1000):
+        session.tick((session.ticks + 1) * session.period_ns)
+    session._call = inner
+    per_tick = calls[0] / 1000
+    wd, fn, clock = session.watchdog, session.backend.step, time.perf_counter
+    stages = ("inputs", "fsm", "mapper", "governor", "backend", "task", "record", "")
+    rounds = int(round(per_tick))
+    t0 = time.perf_counter_ns()
+    for _ in range(n):
+        for stage in stages:
+            wd.stage = stage
+        for _ in range(rounds):
+            wd.call = ("backend.step", fn, clock())
+            wd.call = None
+        wd.done = t0 * 1e-9
+    marks_us = (time.perf_counter_ns() - t0) / n / 1e3
+    # the clock() in the loop above is the one _call takes anyway: take it out again
+    t0 = time.perf_counter_ns()
+    for _ in range(n):
+        for _ in range(rounds):
+            clock()
+    marks_us -= (time.perf_counter_ns() - t0) / n / 1e3
+    print(f"watchdog marks: {marks_us * 1e3:.0f} ns/tick ({per_tick:.1f} plugin calls a tick) "
+          f"= {marks_us / tick_p50_us:.3f} of the tick's p50 (target ≤ 2 µs)")
+    ticks0, cpu_id = session.ticks, None
+    thread = session.watchdog._thread
+    if thread is not None and hasattr(time, "pthread_getcpuclockid"):
+        cpu_id = time.pthread_getcpuclockid(thread.ident)
+        cpu0 = time.clock_gettime(cpu_id)
+        session.realtime = True
+        t_end = time.monotonic() + 1.0
+        session.run_realtime(until=lambda: time.monotonic() >= t_end)
+        session.realtime = False
+        cpu_us = (time.clock_gettime(cpu_id) - cpu0) * 1e6
+        ticks = session.ticks - ticks0
+        print(f"watchdog thread: {cpu_us / ticks:.2f} µs of CPU per tick over 1 s real time "
+              f"({ticks} ticks)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--ticks", type=int, default=20000)
@@ -38,6 +89,7 @@ def main() -> None:
     print(f"engine tick, point backend, {n} ticks: p50 {p50:.1f} µs, p99 {p99:.1f} µs")
     for stage, ns in session.stage_ns.items():
         print(f"  {stage:<9} {ns / n / 1e3:7.2f} µs/tick")
+    watchdog_cost(session, p50)
     session.close()
 
     backend = session.backend

@@ -92,6 +92,7 @@ class Loop:
                 t_tick = time.monotonic_ns()
                 if RUSAGE_THREAD is not None:
                     self._tick_usage = getrusage(RUSAGE_THREAD)
+                    self._tick_contended = self.watchdog.contended
                 self.tick(t_tick, (t_tick - previous) * 1e-9 if previous else None)
                 previous = t_tick
                 t_between = time.monotonic_ns()

@@ -150,6 +150,7 @@ class Session(Outputs, Loop):
         self.stalls = 0
         """Plugin calls past ``hang_s`` that were the machine's, not the plugin's."""
         self._tick_usage: Any = None  # the loop thread's rusage at this tick's start
+        self._tick_contended = 0  # the watchdog's ``contended`` then
         self._stall_run = 0  # stalls in the events' last line
         self.stage_ns: dict[str, int] | None = None
         if stage_timing:
@@ -316,7 +317,8 @@ class Session(Outputs, Loop):
         if at_start is not None:
             now = getrusage(RUSAGE_THREAD)
             cpu_s = (now.ru_utime + now.ru_stime) - (at_start.ru_utime + at_start.ru_stime)
-            waits = now.ru_nvcsw - at_start.ru_nvcsw
+            waits = max(now.ru_nvcsw - at_start.ru_nvcsw  # not the watchdog's GIL hand-overs
+                        - 2 * (self.watchdog.contended - self._tick_contended), 0)
             why = (f"; since the tick began {cpu_s * 1e3:.1f} ms on the CPU and "
                    f"{waits} voluntary context switch{'es' * (waits != 1)}")
             if waits == 0 and cpu_s <= self.hang_s:

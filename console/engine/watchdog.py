@@ -20,6 +20,9 @@ other work) is stalled, not hung: the run-queue delay the kernel accounts to it
 from __future__ import annotations
 
 import collections
+import contextlib
+import os
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -50,6 +53,9 @@ class Watchdog:
         self.stage = ""
         self.done = 0.0
         self.armed = False
+        self.contended = 0
+        """Wakes that took the GIL from a running loop (each costs the loop thread voluntary
+        context switches that ``Session._overran`` does not count against a call)."""
         self.latched_at: float | None = None
         """``perf_counter`` time (s) of the watchdog's latch (None: none yet)."""
         self.hold_at: float | None = None
@@ -59,14 +65,15 @@ class Watchdog:
         self.pending: collections.deque[dict[str, Any]] = collections.deque()
         """Events for the recording, appended here, drained by the loop's thread."""
         self._on_hang = on_hang
-        self._wake = threading.Event()
+        self._quit = threading.Lock()  # held while the thread runs; released: stop
         self._thread: threading.Thread | None = None
         self._schedstat = ""
+        self._sched: tuple | None = None  # the loop thread's (cores, policy, param)
 
     def start(self) -> None:
         """Start the watchdog's thread (a daemon; idempotent)."""
         if self._thread is None:
-            self._wake.clear()
+            self._quit.acquire()
             self._thread = threading.Thread(target=self._watch, name="teleop-watchdog",
                                             daemon=True)
             self._thread.start()
@@ -76,12 +83,18 @@ class Watchdog:
         thread, self._thread = self._thread, None
         self.armed = False
         if thread is not None:
-            self._wake.set()
+            self._quit.release()
             thread.join(1.0)
 
     def arm(self) -> None:
-        """Start judging the calling thread's loop (call it from the loop's thread)."""
+        """Start judging the calling thread's loop (call it from the loop's thread). The
+        watchdog's thread then takes the loop thread's scheduling policy (``SCHED_FIFO``
+        where the loop has it) on the cores the loop does not use: a thread of the loop's
+        process preempted while it holds the GIL would delay the loop itself."""
         self._schedstat = f"/proc/self/task/{threading.get_native_id()}/schedstat"
+        with contextlib.suppress(OSError, AttributeError):
+            self._sched = (os.sched_getaffinity(0), os.sched_getscheduler(0),
+                           os.sched_getparam(0))
         self.call = None
         self.done = _clock()
         self.armed = True
@@ -98,17 +111,38 @@ class Watchdog:
         except (OSError, ValueError, IndexError):
             return 0.0
 
+    def _follow_loop(self, mine: set[int]) -> None:
+        """Take the loop thread's policy, off its cores (see ``arm``)."""
+        sched, self._sched = self._sched, None
+        with contextlib.suppress(OSError, AttributeError, TypeError):
+            cores, policy, param = sched
+            os.sched_setaffinity(0, (mine - cores) or mine)
+            os.sched_setscheduler(0, policy, param)
+
     def _watch(self) -> None:
+        mine: set[int] = set()
+        with contextlib.suppress(OSError, AttributeError):
+            mine = os.sched_getaffinity(0)
         wake = min(self.timeout_s / 4, WAKE_MAX_S)
+        late = sys.getswitchinterval() / 2  # a wake this late waited for the GIL
         seen, delay0 = -1.0, 0.0
-        while not self._wake.wait(wake):
+        due = _clock() + wake
+        while not self._quit.acquire(timeout=wake):  # (a C call: cheaper than an Event)
             if not self.armed or self.latched_at is not None:
+                due = _clock() + wake
                 continue
+            if _clock() - due > late:  # the loop gave the GIL up to this thread
+                self.contended += 1
+            if self._sched is not None:
+                self._follow_loop(mine)
+            now = due = _clock()
+            due += wake
             done = self.done
-            if done != seen:  # a tick ended since the last look: a new baseline
+            if now - done <= wake:
+                continue  # on time (no file read: this thread holds the GIL briefly)
+            if done != seen:  # late: the run-queue delay is counted from here
                 seen, delay0 = done, self._run_delay_s()
                 continue
-            now = _clock()
             if now - done <= self.timeout_s:
                 continue
             if now - done - (self._run_delay_s() - delay0) <= self.timeout_s:
@@ -117,6 +151,7 @@ class Watchdog:
             self._on_hang(self._reason(now, done))
             if self.alarm is not None:
                 self.alarm.set()
+        self._quit.release()  # taken to stop: free for the next start()
 
     def _reason(self, now: float, done: float) -> str:
         """What hung, where, for how long."""

@@ -1,0 +1,72 @@
+"""Hangs in a real-time loop (issue 17, item 1), as a plugin's would come: a mapper, an
+input source, a backend step and a task update each hang once (1 s) or on every call
+(50 ms each), driving the real point and MuJoCo backends. The watchdog holds the robot
+within 100 ms of the hang's start, nothing moves after, and the run ends within 1 s of the
+latch with the fault recorded. Wall-clock bounds: under a loaded machine rerun once (the
+≥ 50-trial figures come from ``bench/hangs.py``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from console.recording import open_reader
+from tests.faults.harness import STAGES, hang_trial, plugins_dir
+
+TRIALS = 3
+HOLD_MS = 100.0
+EXIT_MS = 1000.0
+METHOD = {"mapper": "mapper hang-mapper hung ≥ ", "input": "input src (hang-source) hung ≥ ",
+          "backend": "backend hang-{b} hung ≥ ", "task": "task hang-task hung ≥ "}
+IN = {"mapper": "in map", "input": "in read", "backend": "in step", "task": "in update"}
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return plugins_dir(tmp_path_factory.mktemp("hangs"))
+
+
+def _check(row: dict, backend: str) -> None:
+    assert row["latched"] == ["PLUGIN_FAULT"], row
+    assert "to_hold" in row, row  # the watchdog held the backend (not the loop, late)
+    lines = [e for e in row["events"] if "watchdog" in e]
+    says = METHOD[row["stage"]].format(b=backend)
+    assert any(says in e and IN[row["stage"]] in e for e in lines), row["events"]
+    assert row["to_hold"] <= HOLD_MS and row["to_zero"] <= HOLD_MS, row
+    assert row["moved_after_hold"] == 0.0, row  # the ramp never re-accelerates a held robot
+    assert row["to_exit"] <= EXIT_MS and row["to_closed"] <= EXIT_MS, row
+
+
+@pytest.mark.parametrize("how", ["once", "every"])
+@pytest.mark.parametrize("stage", list(STAGES))
+def test_a_hang_is_held_within_100_ms_and_ends_the_run_on_the_point_backend(
+        stage: str, how: str, folder: Path) -> None:
+    for _ in range(TRIALS):
+        _check(hang_trial(stage, how, folder, hang_s=1.0 if how == "once" else 0.05), "point")
+
+
+@pytest.mark.parametrize("how", ["once", "every"])
+def test_a_hung_mujoco_step_is_held_within_100_ms(how: str, folder: Path) -> None:
+    _check(hang_trial("backend", how, folder, backend="mujoco",
+                      hang_s=1.0 if how == "once" else 0.05), "mujoco")
+
+
+def test_the_watchdog_latch_is_recorded_and_the_recording_closed_complete(
+        folder: Path, tmp_path: Path) -> None:
+    """The loop is still inside the hung call when the run ends: the caller's thread
+    records the event and closes the file; every governed command after it is zero."""
+    path = tmp_path / "hang.mcap"
+    row = hang_trial("mapper", "once", folder, record=path)
+    assert row["to_exit"] <= EXIT_MS, row
+    rec = open_reader(path)
+    assert rec.complete, rec.damage
+    (event,) = [m for m in rec.messages(["/trial/events"])
+                if m.payload.get("event") == "plugin_fault" and m.payload.get("watchdog")]
+    assert "mapper hang-mapper hung ≥ " in event.payload["reason"]
+    assert event.payload["hold"] == "ok"
+    after = [m.payload["twist"] for m in rec.messages(["/command/governed"])
+             if m.log_time_ns > event.payload["at_ns"]]
+    assert all(not any(t) for t in after), after
+    (result,) = [m.payload for m in rec.messages(["/trial/result"])]
+    assert result["success"] is not True
