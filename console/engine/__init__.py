@@ -5,6 +5,8 @@
 - ``commands``: ``OperatorCommand`` and its ``CommandKind``;
 - ``outputs``: the session's snapshot, report and recording set-up;
 - ``realtime``: the loop's core (``loop_core``), ``SCHED_FIFO``, PM QoS;
+- ``loop``: the session's real-time loop (``claim_loop_thread``, ``run_realtime``);
+- ``watchdog``: the thread that holds the robot while a call hangs (``Watchdog``);
 - ``transport``: ``EngineHandle``, ``InlineEngine``, ``ProcessEngine``, ``start_engine``;
 - ``process``: the engine's own process (``python -m console.engine.process``).
 """
