@@ -567,6 +567,7 @@ class Session(Outputs, Loop):
 
     def _recover(self, _: Any) -> None:
         self.governor.recover()
+        self.watchdog.latched_at = None  # it judges again
         self.mapper.reset(self.state)
         self.events.append("recover: latches cleared; robot held until new motion")
 

@@ -70,3 +70,25 @@ def test_the_watchdog_latch_is_recorded_and_the_recording_closed_complete(
     assert all(not any(t) for t in after), after
     (result,) = [m.payload for m in rec.messages(["/trial/result"])]
     assert result["success"] is not True
+
+
+def test_after_recover_the_watchdog_latches_a_second_hang(folder: Path) -> None:
+    """The operator recovers from a watchdog latch (the console's `r`); the next hang is
+    seen again and the backend held a second time."""
+    from console.engine import OperatorCommand, Session
+    from console.profiles import parse_profile
+    from tests.faults.harness import profile_text
+
+    text = profile_text("mapper", "every", hang_s=0.05)
+    profile = parse_profile(text, path=folder / "p.toml", plugins_dir=folder)
+    session = Session(profile, plugins_dir=folder, realtime=True, own_process=True)
+    session.open()
+    try:
+        session.start_trial()
+        for round_ in (1, 2):
+            session.run_realtime(until=lambda: session.watchdog.latched_at is not None)
+            assert len(session.backend.holds) == round_
+            session.apply(OperatorCommand("recover"))
+            assert session.watchdog.latched_at is None and not session.governor.latched
+    finally:
+        session.close()
