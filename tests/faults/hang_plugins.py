@@ -3,7 +3,8 @@
 Each takes ``hang`` (``none``, ``once``: one call sleeps ``hang_s``; ``every``: every call
 from the ``at``-th on sleeps ``hang_s``) and keeps ``hang_started`` (``perf_counter`` s of
 each hang's start). The backends (the real ``point`` and ``mujoco`` ones underneath)
-also keep ``holds`` (when ``hold()`` was called) and ``sends`` (time, |twist|).
+also keep ``holds`` (when ``hold()`` was called) and ``sends`` (time, |twist|); with
+``hold_raises`` their ``hold()`` raises.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ HANG_OPTIONS = (
     Option("at", "int", 25, "the call (from 1) at which the hang starts", min=1),
     Option("hang_s", "float", 1.0, "how long a hanging call sleeps (s)", min=0.0, max=60.0),
 )
+HOLD_OPTIONS = (Option("hold_raises", "bool", False, "hold() raises RuntimeError"),)
 SPEED = 0.1
 """The hang mapper's commanded TCP speed along x (m/s)."""
 
@@ -76,8 +78,6 @@ class HangTask(_Hangs, FreeTask):
 class _Watched(_Hangs):
     """A real backend that hangs in ``step`` and notes ``hold`` and ``send`` calls."""
 
-    options = HANG_OPTIONS
-
     def send(self, command: Command) -> None:
         self.__dict__.setdefault("sends", []).append(
             (time.perf_counter(), float(np.linalg.norm(command.twist))))
@@ -85,6 +85,8 @@ class _Watched(_Hangs):
 
     def hold(self) -> None:
         self.__dict__.setdefault("holds", []).append(time.perf_counter())
+        if self.opts["hold_raises"]:
+            raise RuntimeError("controller unreachable")
         super().hold()
 
     def step(self, dt: float) -> None:
@@ -95,13 +97,13 @@ class _Watched(_Hangs):
 class HangPoint(_Watched, PointBackend):
     name = "hang-point"
     description = "the point backend; hangs in step; notes hold and send"
-    options = PointBackend.options + HANG_OPTIONS
+    options = PointBackend.options + HANG_OPTIONS + HOLD_OPTIONS
 
 
 class HangMujoco(_Watched, MujocoBackend):
     name = "hang-mujoco"
     description = "the mujoco backend; hangs in step; notes hold and send"
-    options = MujocoBackend.options + HANG_OPTIONS
+    options = MujocoBackend.options + HANG_OPTIONS + HOLD_OPTIONS
 
 
 @hookimpl

@@ -92,3 +92,24 @@ def test_after_recover_the_watchdog_latches_a_second_hang(folder: Path) -> None:
             assert session.watchdog.latched_at is None and not session.governor.latched
     finally:
         session.close()
+
+
+def test_a_raising_hold_is_recorded_and_the_governor_still_stops(folder: Path) -> None:
+    from console.engine import Session
+    from console.profiles import parse_profile
+    from tests.faults.harness import profile_text
+
+    text = profile_text("mapper", "once", hang_s=0.2).replace(
+        'plugin = "hang-point"\n', 'plugin = "hang-point"\nhold_raises = true\n')
+    profile = parse_profile(text, path=folder / "p.toml", plugins_dir=folder)
+    session = Session(profile, plugins_dir=folder, realtime=True, own_process=True)
+    session.open()
+    try:
+        session.run()
+    finally:
+        session.close()
+    assert any("watchdog); backend.hold() raised RuntimeError: controller unreachable" in e
+               for e in session.events), session.events
+    hold = session.backend.holds[0]
+    after = [v for t, v in session.backend.sends if t > hold]
+    assert after and max(after) == 0.0  # the governed output is zero all the same
