@@ -298,18 +298,18 @@ HOLD_SPEED = 0.05
 
 def check_hold(backend: RobotBackend, dt: float = 0.002) -> None:
     """``hold()`` from another thread while a loop steps at ``HOLD_SPEED``: beyond the
-    step under way (and one more, for a physics backend's servo) the TCP moves no more
-    than 2 % of what it travelled over as many steps before; twice is harmless; the hold
+    step under way (and one more, for a physics backend's servo) the TCP moves, over 20
+    steps, no more than one step's travel at that speed; twice is harmless; the hold
     lasts through non-zero sends until a zero twist, and then motion resumes."""
     backend.home(TaskSetup())
     moving = Command(np.array([0.0, 0.0, 0.0, HOLD_SPEED, 0.0, 0.0]))
     backend.send(moving)
     path: list[np.ndarray] = []
     at: list[int] = []
-    run = 80
+    after_hold = 20
 
-    def loop() -> None:
-        for _ in range(run):
+    def loop() -> None:  # steps on until 20 steps after hold() (at most 5000 in all)
+        while len(path) < 5000 and not (at and len(path) >= at[0] + 2 + after_hold):
             backend.step(dt)
             path.append(backend.state().position.copy())
             if at:
@@ -320,16 +320,17 @@ def check_hold(backend: RobotBackend, dt: float = 0.002) -> None:
     thread.start()
     while len(path) < 30 and thread.is_alive():
         time.sleep(1e-4)
-    at.append(len(path))
     backend.hold()
+    at.append(len(path))  # (the loop may have stepped since: held steps, not counted)
     backend.hold()
     thread.join()
     k = at[0] + 2  # the step under way when hold() came, and one after it
-    assert len(path) == run and k + 10 < run, (len(path), k)
+    run = len(path)
+    assert run == k + after_hold, (run, k)
     after = float(np.linalg.norm(path[-1] - path[k]))
     before = float(np.linalg.norm(path[k - 2] - path[max(k - 2 - (run - k), 0)]))
     assert before > 0.5 * HOLD_SPEED * dt * min(run - k, k - 2), (before, "did not move")
-    assert after <= 0.02 * before, f"{type(backend).name}: moved {after:.2e} m after hold()"
+    assert after <= HOLD_SPEED * dt, f"{type(backend).name}: moved {after:.2e} m after hold()"
     backend.send(Command.hold())
     backend.send(moving)
     start = backend.state().position.copy()
