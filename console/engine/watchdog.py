@@ -103,13 +103,24 @@ class Watchdog:
         """Stop judging (the loop has ended)."""
         self.armed = False
 
-    def _run_delay_s(self) -> float:
-        """The loop thread's run-queue wait so far (s); 0 where the kernel does not say."""
+    def _loop_times(self) -> tuple[float, float]:
+        """The loop thread's CPU time and run-queue wait so far (s; 0, 0 where the kernel
+        does not say)."""
         try:
             with open(self._schedstat, "rb") as f:
-                return int(f.read().split()[1]) * 1e-9
-        except (OSError, ValueError, IndexError):
-            return 0.0
+                cpu, delay = f.read().split()[:2]
+            return int(cpu) * 1e-9, int(delay) * 1e-9
+        except (OSError, ValueError):
+            return 0.0, 0.0
+
+    def _loop_runnable(self) -> bool:
+        """The loop thread is running or waiting for a CPU now (state R): a wait under
+        way is not in the run-queue delay yet."""
+        try:
+            with open(self._schedstat.replace("schedstat", "stat"), "rb") as f:
+                return f.read().rpartition(b")")[2].split()[0] == b"R"
+        except (OSError, IndexError):
+            return False
 
     def _follow_loop(self, mine: set[int]) -> None:
         """Take the loop thread's policy, off its cores (see ``arm``)."""
@@ -125,7 +136,7 @@ class Watchdog:
             mine = os.sched_getaffinity(0)
         wake = min(self.timeout_s / 4, WAKE_MAX_S)
         late = sys.getswitchinterval() / 2  # a wake this late waited for the GIL
-        seen, delay0 = -1.0, 0.0
+        seen, cpu0, delay0 = -1.0, 0.0, 0.0
         due = _clock() + wake
         while not self._quit.acquire(timeout=wake):  # (a C call: cheaper than an Event)
             if not self.armed or self.latched_at is not None:
@@ -141,11 +152,13 @@ class Watchdog:
             if now - done <= wake:
                 continue  # on time (no file read: this thread holds the GIL briefly)
             if done != seen:  # late: the run-queue delay is counted from here
-                seen, delay0 = done, self._run_delay_s()
+                seen, (cpu0, delay0) = done, self._loop_times()
                 continue
             if now - done <= self.timeout_s:
                 continue
-            if now - done - (self._run_delay_s() - delay0) <= self.timeout_s:
+            cpu, delay = self._loop_times()
+            if now - done - (delay - delay0) <= self.timeout_s or (
+                    cpu - cpu0 <= self.timeout_s and self._loop_runnable()):
                 continue  # kept from the CPU: a stall (the loop counts it when it returns)
             self.latched_at = now
             self._on_hang(self._reason(now, done))
