@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import fields
@@ -291,9 +292,58 @@ def check_backend(cls: type[RobotBackend]) -> None:
     after = backend.state()
     assert _finite_state(after)
     assert np.linalg.norm(after.position - held.position) < 1e-3, "a NaN command moved the robot"
+    check_hold(backend)
     check_attachments(backend)
     backend.close()
     backend.close()
+
+
+HOLD_SPEED = 0.05
+"""The TCP speed ``check_hold`` holds from (m/s)."""
+
+
+def check_hold(backend: RobotBackend, dt: float = 0.002) -> None:
+    """``hold()`` from another thread while a loop steps at ``HOLD_SPEED``: beyond the
+    step under way (and one more, for a physics backend's servo) the TCP moves, over 20
+    steps, no more than one step's travel at that speed; twice is harmless; the hold
+    lasts through non-zero sends until a zero twist, and then motion resumes."""
+    backend.home(TaskSetup())
+    moving = Command(np.array([0.0, 0.0, 0.0, HOLD_SPEED, 0.0, 0.0]))
+    backend.send(moving)
+    path: list[np.ndarray] = []
+    at: list[int] = []
+    after_hold = 20
+
+    def loop() -> None:  # steps on until 20 steps after hold() (at most 5000 in all)
+        while len(path) < 5000 and not (at and len(path) >= at[0] + 2 + after_hold):
+            backend.step(dt)
+            path.append(backend.state().position.copy())
+            if at:
+                backend.send(moving)  # a late tick's stale command: the hold keeps
+            time.sleep(0)
+
+    thread = threading.Thread(target=loop)
+    thread.start()
+    while len(path) < 30 and thread.is_alive():
+        time.sleep(1e-4)
+    backend.hold()
+    at.append(len(path))  # (the loop may have stepped since: held steps, not counted)
+    backend.hold()
+    thread.join()
+    k = at[0] + 2  # the step under way when hold() came, and one after it
+    run = len(path)
+    assert run == k + after_hold, (run, k)
+    after = float(np.linalg.norm(path[-1] - path[k]))
+    before = float(np.linalg.norm(path[k - 2] - path[max(k - 2 - (run - k), 0)]))
+    assert before > 0.5 * HOLD_SPEED * dt * min(run - k, k - 2), (before, "did not move")
+    assert after <= HOLD_SPEED * dt, f"{type(backend).name}: moved {after:.2e} m after hold()"
+    backend.send(Command.hold())
+    backend.send(moving)
+    start = backend.state().position.copy()
+    for _ in range(20):
+        backend.step(dt)
+    assert np.linalg.norm(backend.state().position - start) > 0.5 * HOLD_SPEED * dt * 20 * 0.5, \
+        "no motion after the hold was released by a zero twist"
 
 
 def check_task(cls: type[Task]) -> None:
