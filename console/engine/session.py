@@ -669,7 +669,8 @@ class Session(Guarded, Outputs, Loop):
         self.stop_trial()
 
     def _fault_stopped(self) -> bool:
-        """PLUGIN_FAULT is latched and the governed output is zero."""
+        """PLUGIN_FAULT is latched, a tick has governed (and recorded) the latch, and the
+        governed output is zero."""
         gov = self.governor
         assert gov is not None  # the session is open
-        return Status.PLUGIN_FAULT in gov.latched and not any(gov.previous)
+        return Status.PLUGIN_FAULT in self.safety.latched and not any(gov.previous)

@@ -174,12 +174,9 @@ class Watchdog:
         if call is None:
             return (f"the loop hung ≥ {(now - done) * 1e3:.0f} ms in {stage} (no tick ended "
                     f"for > {self.timeout_s * 1e3:.1f} ms; watchdog)")
-        who, fn, t0 = call
-        kind = who.split(".")[0]
-        name = getattr(getattr(fn, "__self__", None), "name", "") or "?"
+        who, fn, t0 = call  # who: the session's label of the plugin ("mapper incremental")
         method = getattr(fn, "__name__", "?")
-        label = f"{kind} {name}" if kind in ("mapper", "backend", "task") else f"{kind} ({name})"
-        return (f"{label} hung ≥ {(now - t0) * 1e3:.0f} ms in {method} (stage {stage}; "
+        return (f"{who}: {method}() hung ≥ {(now - t0) * 1e3:.0f} ms (stage {stage}; "
                 f"no tick ended for > {self.timeout_s * 1e3:.1f} ms; watchdog)")
 
 

@@ -240,6 +240,10 @@ class BadBackend(_Bad, RobotBackend):
         self._act("send")
         self._v = np.asarray(command.twist[3:], float)
 
+    def hold(self) -> None:
+        self._act("hold")
+        self._v = np.zeros(3)
+
     def step(self, dt) -> None:
         self._act("step")
         self._p = self._p + self._v * dt

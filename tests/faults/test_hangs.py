@@ -17,9 +17,11 @@ from tests.faults.harness import STAGES, hang_trial, plugins_dir
 TRIALS = 3
 HOLD_MS = 100.0
 EXIT_MS = 1000.0
-METHOD = {"mapper": "mapper hang-mapper hung ≥ ", "input": "input src (hang-source) hung ≥ ",
-          "backend": "backend hang-{b} hung ≥ ", "task": "task hang-task hung ≥ "}
-IN = {"mapper": "in map", "input": "in read", "backend": "in step", "task": "in update"}
+METHOD = {"mapper": "mapper hang-mapper: map() hung ≥ ",
+          "input": "input src hang-source: read() hung ≥ ",
+          "backend": "backend hang-{b}: step() hung ≥ ", "task": "task hang-task: update() hung ≥ "}
+IN = {"mapper": "stage mapper", "input": "stage inputs", "backend": "stage backend",
+      "task": "stage task"}
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +65,7 @@ def test_the_watchdog_latch_is_recorded_and_the_recording_closed_complete(
     assert rec.complete, rec.damage
     (event,) = [m for m in rec.messages(["/trial/events"])
                 if m.payload.get("event") == "plugin_fault" and m.payload.get("watchdog")]
-    assert "mapper hang-mapper hung ≥ " in event.payload["reason"]
+    assert "mapper hang-mapper: map() hung ≥ " in event.payload["reason"]
     assert event.payload["hold"] == "ok"
     after = [m.payload["twist"] for m in rec.messages(["/command/governed"])
              if m.log_time_ns > event.payload["at_ns"]]
