@@ -13,6 +13,7 @@ import signal
 import struct
 import sys
 import termios
+import threading
 import time
 from pathlib import Path
 
@@ -29,17 +30,35 @@ sys.exit(subprocess.call(sys.argv[1:]))
 """
 
 
-def _read_until(fd: int, needle: bytes, timeout_s: float) -> bytes:
-    seen = b""
-    deadline = time.monotonic() + timeout_s
-    while needle not in seen and time.monotonic() < deadline:
-        ready, _, _ = select.select([fd], [], [], 0.2)
-        if ready:
-            try:
-                seen += os.read(fd, 65536)
-            except OSError:
-                break
-    return seen
+class _Terminal:
+    """The pty's master side, read all the time by a thread (as a terminal emulator
+    does), so the console never blocks writing a frame, until ``hang_up`` closes it."""
+
+    def __init__(self, master: int) -> None:
+        self.master, self.seen = master, b""
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._drain, daemon=True)
+        self._thread.start()
+
+    def _drain(self) -> None:
+        while not self._stop.is_set():
+            ready, _, _ = select.select([self.master], [], [], 0.05)
+            if ready:
+                try:
+                    self.seen += os.read(self.master, 65536)
+                except OSError:
+                    return
+
+    def wait_for(self, needle: bytes, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while needle not in self.seen and time.monotonic() < deadline:
+            time.sleep(0.05)
+        return needle in self.seen
+
+    def hang_up(self) -> None:
+        self._stop.set()
+        self._thread.join()
+        os.close(self.master)
 
 
 def _console_on_a_pty(tmp_path: Path) -> tuple[int, int]:
@@ -55,10 +74,10 @@ def _console_on_a_pty(tmp_path: Path) -> tuple[int, int]:
     return pid, master
 
 
-def _exit_after_hangup(pid: int, master: int) -> tuple[int | None, float]:
+def _exit_after_hangup(pid: int, terminal: _Terminal) -> tuple[int | None, float]:
     """Close the terminal; (exit code or None, seconds until the exit)."""
     t_hup = time.monotonic()
-    os.close(master)
+    terminal.hang_up()
     while time.monotonic() < t_hup + 20:
         done, status = os.waitpid(pid, os.WNOHANG)
         if done:
@@ -68,8 +87,13 @@ def _exit_after_hangup(pid: int, master: int) -> tuple[int | None, float]:
 
 
 def _kill_group(pid: int) -> None:
-    """Leave nothing behind: the leader's process group (console, engine, writer)."""
+    """Leave nothing behind: the leader's process group (console, engine, the recording's
+    writer, which finishes the file after the console has gone) gets 10 s to end."""
+    deadline = time.monotonic() + 10
     with contextlib.suppress(ProcessLookupError):
+        while time.monotonic() < deadline:
+            os.killpg(pid, 0)  # ProcessLookupError once every one of them has ended
+            time.sleep(0.05)
         os.killpg(pid, signal.SIGKILL)
     with contextlib.suppress(ChildProcessError):
         os.waitpid(pid, 0)
@@ -81,15 +105,16 @@ pytestmark = pytest.mark.skipif(sys.platform != "linux",
 
 def test_a_terminal_hangup_estops_closes_the_recording_and_exits_129(tmp_path: Path) -> None:
     pid, master = _console_on_a_pty(tmp_path)
+    terminal = _Terminal(master)
     try:
         recordings = tmp_path / "recordings"
         deadline = time.monotonic() + 120
         while not (recordings.is_dir() and any(p.stat().st_size > 2000
                                                for p in recordings.glob("*.mcap"))):
-            _read_until(master, b"\x00", 0.3)  # keep the pty drained while the engine starts
             assert time.monotonic() < deadline, "the console never started recording"
+            time.sleep(0.1)
         time.sleep(1.0)
-        code, exit_s = _exit_after_hangup(pid, master)
+        code, exit_s = _exit_after_hangup(pid, terminal)
     finally:
         _kill_group(pid)
     assert code == 129, f"exit {code} {exit_s:.1f} s after the hang-up"
@@ -104,9 +129,10 @@ def test_a_terminal_hangup_estops_closes_the_recording_and_exits_129(tmp_path: P
 
 def test_a_terminal_that_hangs_up_while_the_console_starts_ends_it(tmp_path: Path) -> None:
     pid, master = _console_on_a_pty(tmp_path)
+    terminal = _Terminal(master)
     try:
-        _read_until(master, b"\x1b[", 60)  # the first output: the console has a terminal
-        code, exit_s = _exit_after_hangup(pid, master)
+        assert terminal.wait_for(b"\x1b[", 60)  # the first output: it has a terminal
+        code, exit_s = _exit_after_hangup(pid, terminal)
     finally:
         _kill_group(pid)
     assert code == 129, f"exit {code} {exit_s:.1f} s after the hang-up"
