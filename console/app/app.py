@@ -127,7 +127,7 @@ class TeleopApp(App[int]):
         self.first_snapshot_s: float | None = None
         self.polls = 0
         stdin = sys.__stdin__
-        self._terminal_fd: int | None = (  # a terminal at start: checked until it hangs up
+        self.terminal_fd: int | None = (  # a terminal at start: checked until it hangs up
             stdin.fileno() if stdin is not None and os.isatty(stdin.fileno()) else None)
         """Dashboard refreshes so far (one per poll of the engine)."""
         self.dashboard = Dashboard(id="dashboard")
@@ -183,7 +183,7 @@ class TeleopApp(App[int]):
         self.push_screen(self.dashboard)
         hz = float(self.profile.ui.get("refresh_hz", 30.0)) if self.profile else 30.0
         self.set_interval(1.0 / hz, self.poll, name="engine-poll")
-        if self._terminal_fd is not None:
+        if self.terminal_fd is not None:
             self.set_interval(TERMINAL_CHECK_S, self.check_terminal, name="terminal-check")
         if self.problems:
             self.push_screen(ProfileErrorsScreen(self.profile_source, self.problems))
@@ -288,9 +288,9 @@ class TeleopApp(App[int]):
         process kept running, as under ``make``, which takes the SIGHUP and waits: nobody
         sees the dashboard any more, so e-stop the robot and quit (closing the recording),
         with the exit code of a hangup."""
-        if self._terminal_fd is None or os.isatty(self._terminal_fd):
+        if self.terminal_fd is None or os.isatty(self.terminal_fd):
             return
-        self._terminal_fd = None
+        self.terminal_fd = None  # also tells the backstop (``cli``) that this quits
         if self.handle is not None and self.engine_state == "running":
             self.handle.send(OperatorCommand(CommandKind.ESTOP))
         self.run_worker(self._quit(HANGUP_EXIT), exclusive=True, group="quit")

@@ -11,6 +11,9 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import threading
+import time
+from typing import Any
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -46,6 +49,27 @@ def viewer_request(wanted: bool) -> tuple[bool, str]:
     return True, ""
 
 
+HANGUP_GRACE_S = 5.0
+"""How long the dashboard has to quit by itself after its terminal hung up (s)."""
+
+
+def _end_after_hangup(app: Any, fd: int) -> None:
+    """Backstop of ``check_terminal``: the terminal hung up and the dashboard has not
+    quit ``HANGUP_GRACE_S`` later (its event loop starved by a dead terminal's input):
+    close the engine, which holds the robot and finishes the recording, and exit 129."""
+    from console.app.app import HANGUP_EXIT, TERMINAL_CHECK_S
+
+    while os.isatty(fd):
+        time.sleep(TERMINAL_CHECK_S)
+    time.sleep(HANGUP_GRACE_S)
+    if app.terminal_fd is None:  # the dashboard saw it and is closing: let it finish
+        return
+    handle = app.handle
+    if handle is not None:
+        handle.close()
+    os._exit(HANGUP_EXIT)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the dashboard until the operator quits; the exit code."""
     from console.app.app import create_app
@@ -56,6 +80,9 @@ def run(args: argparse.Namespace) -> int:
     app = create_app(args.profile, engine="process", seed=args.seed,
                      record=True if args.record else None, viewer=viewer,
                      registry=getattr(args, "registry", None))
+    if sys.stdin.isatty():
+        threading.Thread(target=_end_after_hangup, args=(app, sys.stdin.fileno()),
+                         name="terminal-backstop", daemon=True).start()
     app.run()
     if app.problems:
         print(f"teleop console: {app.profile_source}: invalid profile; nothing was started",
