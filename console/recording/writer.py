@@ -423,6 +423,9 @@ def _writer_main() -> int:  # pragma: no cover - runs in the writer process (tes
     # the engine leaves, and waking it (a batch every 50 ms) no longer preempts the tick
     # on a busy machine (bench/recording.py measured ≈1.7 ms -> ≈0.35 ms per hand-over).
     with contextlib.suppress(OSError, AttributeError):
+        # a real-time parent's SCHED_FIFO is inherited: give it up, so nice 10 applies
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    with contextlib.suppress(OSError, AttributeError):
         os.nice(10)
     # A signal to the whole process group (Ctrl-C, a service manager's SIGTERM) is the
     # console's to handle: this process finishes the file when its input ends (the
