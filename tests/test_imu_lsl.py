@@ -395,8 +395,6 @@ def test_a_foreign_clock_is_a_health_error_naming_the_offset():
         pusher.close()
 
 
-@pytest.mark.xfail(reason="fails on main since the merges: a stream not found when each sensor "
-                   "has its own stream; passed on its branch (open)", strict=False)
 def test_one_stream_per_sensor_by_name_or_source_id():
     """Apps that open one outlet per sensor: ``streams`` names each segment's stream by
     its name or its source_id; one stream has metadata without <object>, the others none

@@ -86,7 +86,7 @@ def test_imu_lsl_writes_a_machine_only_lsl_config_and_still_reads_a_local_outlet
     assert out["samples"] == 20 and out["valid"] and out["problems"] == [], out
     cfg = Path(out["cfg"])
     assert cfg.name == "lsl_api.cfg" and out["text"] == LOCAL_CONFIG
-    assert "ResolveScope = machine" in out["text"] and "ListenAddress = 127.0.0.1" in out["text"]
+    assert "AddressesOverride = {224.0.0.183}" in out["text"] and "TTLOverride = 0" in out["text"]
     assert out["dir_mode"] == 0o700 and out["file_mode"] == 0o600
     assert f"Configuration loaded from {cfg}" in stderr  # liblsl's own log: it took our file
     assert not cfg.parent.exists()  # removed when the process exited

@@ -28,9 +28,9 @@ resolves again; on reacquire the engine re-anchors the mapper (never a jump).
 Networking runs in background threads (one per stream); ``open``/``read`` never block.
 
 LSL stays on this machine unless the user says otherwise: before liblsl first reads its
-configuration, ``open`` writes an ``lsl_api.cfg`` (``ResolveScope = machine``: stream
-queries go to 127.0.0.1 only, TTL 0; ``ListenAddress = 127.0.0.1``; IPv6 off) to a private
-temporary folder (0700) and points ``LSLAPICFG`` at it — unless ``LSLAPICFG`` is already
+configuration, ``open`` writes an ``lsl_api.cfg`` (stream queries go to the link-local
+multicast group 224.0.0.183 with TTL 0, which the kernel delivers to this machine's outlets
+only; IPv6 off) to a private temporary folder (0700) and points ``LSLAPICFG`` at it — unless ``LSLAPICFG`` is already
 set, which then wins (set it to your own file to read IMUs from another host).
 """
 
@@ -82,10 +82,9 @@ LOCAL_CONFIG = """\
 [ports]
 IPv6 = disable
 [multicast]
-ResolveScope = machine
-ListenAddress = 127.0.0.1
-[lab]
-KnownPeers = {127.0.0.1}
+ResolveScope = link
+AddressesOverride = {224.0.0.183}
+TTLOverride = 0
 """
 """The liblsl configuration ``imu-lsl`` uses unless ``LSLAPICFG`` names another."""
 _written: Path | None = None
