@@ -30,8 +30,9 @@ Networking runs in background threads (one per stream); ``open``/``read`` never 
 LSL stays on this machine unless the user says otherwise: before liblsl first reads its
 configuration, ``open`` writes an ``lsl_api.cfg`` (stream queries go to the link-local
 multicast group 224.0.0.183 with TTL 0, which the kernel delivers to this machine's outlets
-only; IPv6 off) to a private temporary folder (0700) and points ``LSLAPICFG`` at it — unless ``LSLAPICFG`` is already
-set, which then wins (set it to your own file to read IMUs from another host).
+only; IPv6 off) to a private temporary folder (0700) and points ``LSLAPICFG`` at it —
+unless ``LSLAPICFG`` is already set, which then wins (set it to your own file to read IMUs
+from another host).
 """
 
 from __future__ import annotations
