@@ -28,6 +28,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from console.engine.guard import raised
 from console.types import Status
 
 WAKE_MAX_S = 0.005
@@ -58,8 +59,6 @@ class Watchdog:
         context switches that ``Session._overran`` does not count against a call)."""
         self.latched_at: float | None = None
         """``perf_counter`` time (s) of the watchdog's latch (None: none yet)."""
-        self.hold_at: float | None = None
-        """``perf_counter`` time (s) when it called ``backend.hold()``."""
         self.alarm: threading.Event | None = None
         """Set at the latch (``run_watched`` waits on it, without polling)."""
         self.pending: collections.deque[dict[str, Any]] = collections.deque()
@@ -163,9 +162,11 @@ class Watchdog:
                     cpu - cpu0 <= self.timeout_s and self._loop_runnable()):
                 continue  # kept from the CPU: a stall (the loop counts it when it returns)
             self.latched_at = now
-            self._on_hang(self._reason(now, done))
-            if self.alarm is not None:
-                self.alarm.set()
+            try:
+                self._on_hang(self._reason(now, done))
+            finally:  # whatever the hold did, the caller of run_watched must hear of it
+                if self.alarm is not None:
+                    self.alarm.set()
         self._quit.release()  # taken to stop: free for the next start()
 
     def _reason(self, now: float, done: float) -> str:
@@ -190,10 +191,9 @@ def latch_and_hold(session: Any, reason: str) -> None:
     try:
         session.backend.hold()
         event["hold"] = "ok"
-    except Exception as exc:
-        event["hold"] = f"raised {type(exc).__name__}: {exc}"
+    except BaseException as exc:  # a plugin's SystemExit too: this thread must go on
+        event["hold"] = raised(exc)
     event["hold_ms"] = (_clock() - t0) * 1e3
-    session.watchdog.hold_at = t0
     session.watchdog.pending.append(event)
 
 

@@ -23,7 +23,8 @@ HANG_OPTIONS = (
     Option("at", "int", 25, "the call (from 1) at which the hang starts", min=1),
     Option("hang_s", "float", 1.0, "how long a hanging call sleeps (s)", min=0.0, max=60.0),
 )
-HOLD_OPTIONS = (Option("hold_raises", "bool", False, "hold() raises RuntimeError"),)
+HOLD_OPTIONS = (Option("hold_raises", "bool", False, "hold() raises RuntimeError"),
+                Option("hold_exits", "bool", False, "hold() raises SystemExit"))
 SPEED = 0.1
 """The hang mapper's commanded TCP speed along x (m/s)."""
 
@@ -87,6 +88,8 @@ class _Watched(_Hangs):
         self.__dict__.setdefault("holds", []).append(time.perf_counter())
         if self.opts["hold_raises"]:
             raise RuntimeError("controller unreachable")
+        if self.opts["hold_exits"]:
+            raise SystemExit(3)
         super().hold()
 
     def step(self, dt: float) -> None:

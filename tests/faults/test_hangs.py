@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 
 from console.recording import open_reader
-from tests.faults.harness import STAGES, hang_trial, plugins_dir
+
+from .harness import STAGES, hang_trial, plugins_dir, profile_text
 
 TRIALS = 3
 HOLD_MS = 100.0
@@ -79,7 +80,6 @@ def test_after_recover_the_watchdog_latches_a_second_hang(folder: Path) -> None:
     seen again and the backend held a second time."""
     from console.engine import OperatorCommand, Session
     from console.profiles import parse_profile
-    from tests.faults.harness import profile_text
 
     text = profile_text("mapper", "every", hang_s=0.05)
     profile = parse_profile(text, path=folder / "p.toml", plugins_dir=folder)
@@ -96,10 +96,36 @@ def test_after_recover_the_watchdog_latches_a_second_hang(folder: Path) -> None:
         session.close()
 
 
+def test_a_hold_that_raises_systemexit_neither_kills_the_watchdog_nor_keeps_the_run(
+        folder: Path) -> None:
+    """A plugin's SystemExit in ``hold()`` (called from the watchdog's thread) is recorded
+    like any fault, and the run still returns ``EXIT_GRACE_S`` after the latch, not when
+    the hung call (3 s) returns."""
+    import time
+
+    from console.engine import Session
+    from console.profiles import parse_profile
+
+    text = profile_text("mapper", "once", hang_s=3.0).replace(
+        'plugin = "hang-point"\n', 'plugin = "hang-point"\nhold_exits = true\n')
+    profile = parse_profile(text, path=folder / "p.toml", plugins_dir=folder)
+    session = Session(profile, plugins_dir=folder, realtime=True, own_process=True)
+    session.open()
+    try:
+        t0 = time.monotonic()
+        session.run()
+        run_s = time.monotonic() - t0
+    finally:
+        session.close()
+    assert any("backend.hold() raised SystemExit: 3" in e for e in session.events), \
+        session.events
+    hang_from = 25 * 0.002  # the 25th call hangs, at 500 Hz
+    assert run_s - hang_from <= EXIT_MS / 1e3, f"run returned {run_s:.2f} s after it began"
+
+
 def test_a_raising_hold_is_recorded_and_the_governor_still_stops(folder: Path) -> None:
     from console.engine import Session
     from console.profiles import parse_profile
-    from tests.faults.harness import profile_text
 
     text = profile_text("mapper", "once", hang_s=0.2).replace(
         'plugin = "hang-point"\n', 'plugin = "hang-point"\nhold_raises = true\n')
