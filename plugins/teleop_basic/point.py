@@ -78,7 +78,9 @@ class PointBackend(RobotBackend):
     def step(self, dt: float) -> None:
         if not (np.isfinite(dt) and dt > 0):
             return
-        tw = np.asarray(self._cmd.twist, dtype=float)
+        # held: no motion whatever the command (a ``send`` under way in the loop's thread may
+        # write its command after the watchdog's ``hold``)
+        tw = np.zeros(6) if self._held else np.asarray(self._cmd.twist, dtype=float)
         self._T[:3, :3] = exp_so3(tw[:3] * dt) @ self._T[:3, :3]
         self._T[:3, 3] += tw[3:] * dt
         self._twist = tw.copy()

@@ -214,12 +214,13 @@ class _ArmBackend(RobotBackend):
     def _raise_fault(self, message: str) -> None:
         self._fault = message
         self.faults.append((self.t_ns, message))
-        self._twist, self._moving = np.zeros(6), False
-        self._hold = True
+        self.hold()
 
     def _ik(self, dt: float) -> np.ndarray:
-        """Joint velocities for the current twist at the reference (rad/s)."""
-        if not self._moving:
+        """Joint velocities for the current twist at the reference (rad/s); none while held
+        (checked here, where the twist is used: a ``send`` under way in the loop's thread
+        may write its twist after the watchdog's ``hold``)."""
+        if not self._moving or self._hold:
             return np.zeros(len(ARM_JOINTS))  # the posture task never moves a still robot
         jac = self.kin.jacobian(self.q_ref)
         try:
@@ -381,7 +382,7 @@ class MujocoBackend(_ArmBackend):
         ctrl_view = self._ctrl
         grip_step = self.opts["gripper_speed"] * h
         for _ in range(n):
-            if self._moving:
+            if self._moving and not self._hold:
                 qd = self._ik(h)
                 q_ref = self.q_ref + qd * h
                 ctrl = q_ref + self._kv_kp * qd
