@@ -27,6 +27,7 @@ Example::
 
 from __future__ import annotations
 
+import contextlib
 import marshal
 import os
 import select
@@ -49,9 +50,16 @@ class FrameWriter:
 
     Args:
         fd: the pipe's write end (set non-blocking here; the caller keeps it open).
+        pipe_bytes: grow the pipe's buffer to this many bytes (Linux ``F_SETPIPE_SZ``;
+            elsewhere, or when refused, the buffer stays as it is).
     """
 
-    def __init__(self, fd: int) -> None:
+    def __init__(self, fd: int, pipe_bytes: int | None = None) -> None:
+        if pipe_bytes is not None:
+            with contextlib.suppress(OSError, ImportError, AttributeError):
+                import fcntl
+
+                fcntl.fcntl(fd, 1031, pipe_bytes)  # F_SETPIPE_SZ
         os.set_blocking(fd, False)
         self.fd = fd
         self._queue: deque = deque()  # [memoryview, weight, offset written]
@@ -162,3 +170,13 @@ class FrameReader:
                 self.eof = True
             self._buf = buf[pos:] + chunk
             self._pos = 0
+
+
+def child_env() -> dict[str, str]:
+    """The environment for a ``python -P -m console...`` child (the engine process, the
+    recording's writer): this process's, with this console's folder first on
+    ``PYTHONPATH`` (and no empty entry, which Python would read as the working folder)."""
+    env = dict(os.environ)
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+    return env

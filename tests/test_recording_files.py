@@ -327,3 +327,20 @@ def test_the_writer_process_loads_neither_numpy_nor_the_recorder() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=60, env=ENV)
     assert out.returncode == 0 and out.stdout.strip() == "[]", out
+
+
+def test_the_writer_imports_nothing_from_the_working_folder(tmp_path: Path) -> None:
+    """A user's folder holding an ``orjson.py`` (or any module the writer imports) is not
+    on the writer's path, with PYTHONPATH unset as a user's shell has it (``-P``: as the
+    installed ``teleop`` script, which does not put the working folder on its own path)."""
+    (tmp_path / "orjson.py").write_text(
+        f"open({str(tmp_path / 'imported')!r}, 'w').close()\nraise ImportError('not ours')\n")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    path = tmp_path / "run.mcap"
+    run = subprocess.run([sys.executable, "-P", "-m", "console.cli", "run", "--profile",
+                          str(ROOT / "profiles" / "demo-point.toml"), "--duration", "0.2",
+                          "--record", str(path)], cwd=tmp_path, env=env,
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert not (tmp_path / "imported").exists()
+    assert open_reader(path).complete

@@ -26,7 +26,7 @@ from console.engine.commands import CommandKind, OperatorCommand
 from console.engine.realtime import loop_core
 from console.engine.session import Session
 from console.errors import ConsoleError, EngineError
-from console.framing import FrameReader, FrameWriter
+from console.framing import FrameReader, FrameWriter, child_env
 from console.profiles import Profile
 from console.types import Snapshot
 
@@ -171,11 +171,7 @@ class _FrameWriter:
         """``conn``: a file descriptor (closed by ``close``) or an object with ``fileno()``."""
         self._conn = conn  # keeps the descriptor open
         self._fd = conn if isinstance(conn, int) else conn.fileno()
-        with contextlib.suppress(OSError, ImportError):
-            import fcntl
-
-            fcntl.fcntl(self._fd, 1031, 1 << 20)  # F_SETPIPE_SZ: 1 MiB of slack (Linux)
-        self._out = FrameWriter(self._fd)  # non-blocking
+        self._out = FrameWriter(self._fd, pipe_bytes=1 << 20)  # non-blocking, 1 MiB of slack
 
     def put(self, item: Any) -> bool:
         """Send ``item`` unless an earlier frame still waits for room (then drop it)."""
@@ -317,15 +313,12 @@ class ProcessEngine(EngineHandle):
         self._closing = False
         command_in, command_out = os.pipe()
         snapshot_in, snapshot_out = os.pipe()
-        env = dict(os.environ)  # the child finds this console first, whatever its cwd
-        root = str(Path(__file__).resolve().parents[2])
-        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
         try:
             # -P: the working folder stays off sys.path until the parent's path is set
             self.process = _EngineProcess(
                 [sys.executable, "-P", "-m", "console.engine.process", str(command_in),
                  str(snapshot_out)], pass_fds=(command_in, snapshot_out),
-                stdin=subprocess.DEVNULL, env=env)
+                stdin=subprocess.DEVNULL, env=child_env())
         except OSError as exc:
             os.close(command_out)
             os.close(snapshot_in)

@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from console.errors import RecordingError
-from console.framing import FrameWriter
+from console.framing import FrameWriter, child_env
 from console.recording.pack import (
     _F8S,
     _code_name,
@@ -162,14 +162,11 @@ class Recorder:
             "loop_core": loop_core,
         }
         fd = setup["fd"] = create_file(self.path, overwrite)
-        env = dict(os.environ)
-        root = str(Path(__file__).resolve().parents[2])
-        env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
         try:
             self._proc = subprocess.Popen(
                 # -P: the working folder stays off sys.path (a console/ there is not ours)
                 [sys.executable, "-P", "-m", "console.recording.writer"],
-                stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, bufsize=0,
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=child_env(), bufsize=0,
                 start_new_session=False, close_fds=True, pass_fds=(fd,))
         except OSError as e:
             raise RecordingError(f"cannot start the recording writer: {e}") from e
@@ -191,12 +188,8 @@ class Recorder:
         self._closing = False
         self._closed = False
         assert self._proc.stdin is not None
-        fd = self._proc.stdin.fileno()
-        with contextlib.suppress(OSError, ImportError):
-            import fcntl
-
-            fcntl.fcntl(fd, 1031, 1 << 20)  # F_SETPIPE_SZ: 1 MiB of slack (Linux)
-        self._out = FrameWriter(fd)  # frames not yet in the pipe
+        # frames not yet in the pipe; 1 MiB of slack in it
+        self._out = FrameWriter(self._proc.stdin.fileno(), pipe_bytes=1 << 20)
         assert self._proc.stdout is not None
         os.set_blocking(self._proc.stdout.fileno(), False)
         self._status_poll = select.poll()
