@@ -756,3 +756,18 @@ def test_disk_full_is_a_clear_error_and_keeps_what_was_written(tmp_path: Path) -
     assert res["written"] + res["dropped"] == res["logged"]  # every loss is counted
     n, _ = _stream_last_time(path)
     assert n == len(seqs)
+
+
+def test_a_value_json_cannot_hold_is_recorded_as_its_repr(tmp_path: Path) -> None:
+    """bytes, a date, a plugin's own object: its ``repr``, in metadata and in messages."""
+    import datetime
+
+    when = datetime.date(2026, 12, 22)
+    path = tmp_path / "r.mcap"
+    rec = Recorder(path, metadata={"seed": 1, "started": when})
+    rec.log("/trial/events", 1_000, {"event": "note", "blob": b"\x00\x01", "when": when})
+    rec.close()
+    read = open_reader(path)
+    [m] = [m for m in read.messages(["/trial/events"])]
+    assert m.payload["blob"] == repr(b"\x00\x01") and m.payload["when"] == repr(when)
+    assert json.loads(read.session["started"]) == repr(when)  # metadata values are JSON

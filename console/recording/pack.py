@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import enum
 import json
-import pickle
 from collections.abc import Mapping
 from itertools import chain
 from typing import Any
@@ -73,7 +72,7 @@ def _pack(v: Any) -> Any:
             return base(v)
     if isinstance(v, np.ndarray):
         return _pack(np.asarray(v))
-    return ("p", pickle.dumps(v))
+    return repr(v)  # anything else (bytes, a date, a plugin's object) as its repr
 
 
 _SCALARS = frozenset({int, float, bool, str, type(None)})

@@ -24,7 +24,6 @@ import contextlib
 import json
 import math
 import os
-import pickle
 import signal
 import sys
 import time
@@ -111,14 +110,6 @@ def _tojson(v: Any) -> Any:
         tag = v[0]
         if tag == "a":
             return _aslist(v[1], v[2], v[3])
-        if tag == "p":
-            try:
-                obj = pickle.loads(v[1])
-                from console.recording.pack import _pack as pack
-
-                return _tojson(pack(obj))
-            except Exception as e:  # noqa: BLE001 - record what could not be decoded
-                return f"<undecodable: {type(e).__name__}: {e}>"
         if tag == "s":
             return _sample_json(v)
         return [_tojson(x) for x in v]
