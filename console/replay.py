@@ -317,7 +317,8 @@ def _as_intended(cmds: list[OperatorCommand], running: bool) -> list[OperatorCom
 
 def replay_session(plan: dict[str, Any], record: str | Path | None,
                    overwrite: bool = False) -> list[dict[str, Any]]:
-    """Replay a console session: tick at the recorded tick times and apply the operator's
+    """Replay a console session: tick at the recorded tick times (the governor limits
+    acceleration over the recorded time between them) and apply the operator's
     commands after the ticks they followed, as the console's engine did (trials started,
     stopped and ended by their task, scales set, e-stops), headless; trials start and stop
     where the operator started and stopped them (``_as_intended``); ``overwrite``: the
@@ -329,8 +330,10 @@ def replay_session(plan: dict[str, Any], record: str | Path | None,
     commands = dict(plan["commands"])  # each applied once, after the first tick at its time
     try:
         session.open()
+        previous = 0  # the previous tick's time (ns): the governor's dt, as the loop gave it
         for t_ns in plan["ticks"]:
-            session.tick(t_ns)
+            session.tick(t_ns, (t_ns - previous) * 1e-9 if previous else None)
+            previous = t_ns
             session.between_ticks(_as_intended(commands.pop(t_ns, []), session.trial_running))
     finally:
         session.close()
