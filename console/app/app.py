@@ -113,6 +113,8 @@ class TeleopApp(App[int]):
         self.registry = registry
         self.transport = engine if isinstance(engine, str) else "attached"
         self.handle: EngineHandle | None = None if isinstance(engine, str) else engine
+        self.closing: EngineHandle | None = None
+        """The engine being closed by ``shutdown_engine`` (the hang-up backstop waits on it)."""
         self.seed = seed
         self.record = record
         self.viewer = viewer
@@ -290,7 +292,7 @@ class TeleopApp(App[int]):
         with the exit code of a hangup."""
         if self.terminal_fd is None or os.isatty(self.terminal_fd):
             return
-        self.terminal_fd = None  # also tells the backstop (``cli``) that this quits
+        self.terminal_fd = None
         if self.handle is not None and self.engine_state == "running":
             self.handle.send(OperatorCommand(CommandKind.ESTOP))
         self.run_worker(self._quit(HANGUP_EXIT), exclusive=True, group="quit")
@@ -428,9 +430,11 @@ class TeleopApp(App[int]):
         self.exit(code, return_code=code)
 
     async def shutdown_engine(self) -> None:
-        """Close the engine (idempotent), off the event loop."""
+        """Close the engine (idempotent), off the event loop; ``closing`` holds it
+        meanwhile, so the hang-up backstop (``cli``) can wait for this close to finish."""
         handle, self.handle = self.handle, None
         if handle is not None:
+            self.closing = handle
             await asyncio.to_thread(handle.close)
 
     def on_unmount(self) -> None:

@@ -55,16 +55,15 @@ HANGUP_GRACE_S = 5.0
 
 def _end_after_hangup(app: Any, fd: int) -> None:
     """Backstop of ``check_terminal``: the terminal hung up and the dashboard has not
-    quit ``HANGUP_GRACE_S`` later (its event loop starved by a dead terminal's input):
-    close the engine, which holds the robot and finishes the recording, and exit 129."""
+    quit ``HANGUP_GRACE_S`` later (its event loop starved by a dead terminal's input, or
+    its own quit stuck): close the engine, which holds the robot and finishes the
+    recording (a close the dashboard began is waited for), and exit 129."""
     from console.app.app import HANGUP_EXIT, TERMINAL_CHECK_S
 
     while os.isatty(fd):
         time.sleep(TERMINAL_CHECK_S)
     time.sleep(HANGUP_GRACE_S)
-    if app.terminal_fd is None:  # the dashboard saw it and is closing: let it finish
-        return
-    handle = app.handle
+    handle = app.handle or app.closing
     if handle is not None:
         handle.close()
     os._exit(HANGUP_EXIT)
