@@ -344,3 +344,87 @@ def test_the_writer_imports_nothing_from_the_working_folder(tmp_path: Path) -> N
     assert run.returncode == 0, run.stderr
     assert not (tmp_path / "imported").exists()
     assert open_reader(path).complete
+
+
+def _damage(src: Path, dst: Path, at: int, length: int | None = None, flip: int = -1) -> None:
+    """Copy ``src`` with the u64 record length at byte ``at`` set to ``length`` and the
+    byte at ``flip`` inverted."""
+    import struct
+
+    data = bytearray(src.read_bytes())
+    if length is not None:
+        struct.pack_into("<Q", data, at, length)
+    if flip >= 0:
+        data[flip] ^= 0xFF
+    dst.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize("delta", [1, -1, -200, 5000, 1 << 40])
+def test_a_damaged_chunk_length_loses_no_message(tmp_path: Path, delta: int) -> None:
+    """A chunk whose length field is wrong (shorter, longer, past the end of the file) is
+    read by its own fields: every message of every chunk is kept, one line says so."""
+    import struct
+
+    src = _record(tmp_path / "five.mcap", bursts=5)
+    clean = open_reader(src)
+    start, end, _ = clean._chunks[1]
+    (length,) = struct.unpack_from("<Q", src.read_bytes(), start - 8)
+    assert length == end - start
+    _damage(src, tmp_path / "bad.mcap", start - 8, length + delta)
+    rec = open_reader(tmp_path / "bad.mcap")
+    assert rec.counts == {"/trial/events": 250}
+    assert [m.payload for m in rec.messages()] == [m.payload for m in clean.messages()]
+    assert rec.damage == [
+        f"byte {start - 9}: chunk length field damaged (says {length + delta} bytes, the "
+        f"chunk's fields {length}): read by its fields",
+        f"data section CRC mismatch: some byte before byte {_data_end(src)} was altered"],\
+        rec.damage
+
+
+def _data_end(src: Path) -> int:
+    """Offset of the data end record (opcode 0x0f, length 4)."""
+    return src.read_bytes().rindex(b"\x0f\x04" + bytes(7))
+
+
+@pytest.mark.parametrize("delta", [1, -100, 5000])
+def test_a_damaged_chunk_with_a_damaged_length_loses_only_its_messages(
+        tmp_path: Path, delta: int) -> None:
+    """A chunk both cut short or lengthened and altered inside: its 50 messages are lost,
+    named in one line over the whole damaged span; the 200 of the chunks after it are kept."""
+    import struct
+
+    src = _record(tmp_path / "five.mcap", bursts=5)
+    clean = open_reader(src)
+    start, end, _ = clean._chunks[1]
+    (length,) = struct.unpack_from("<Q", src.read_bytes(), start - 8)
+    _damage(src, tmp_path / "bad.mcap", start - 8, length + delta, flip=start + 100)
+    rec = open_reader(tmp_path / "bad.mcap")
+    assert rec.counts == {"/trial/events": 200}
+    kept = [m.payload for m in clean.messages()]
+    assert [m.payload for m in rec.messages()] == kept[:50] + kept[100:]
+    next_chunk = clean._chunks[2][0] - 9
+    spans = [d for d in rec.damage if d.startswith("bytes ")]
+    assert len(spans) == 1 and spans[0].startswith(
+        f"bytes {start - 9}-{next_chunk - 1}: chunk unreadable ("), rec.damage
+    assert spans[0].endswith("its messages (log time 0.050-0.099 s) are lost")
+
+
+def test_a_damaged_message_index_length_loses_no_message(tmp_path: Path) -> None:
+    """A message index (after each chunk) whose length reaches over the next chunks is
+    skipped up to the next chunk: every message is kept."""
+    import struct
+
+    src = _record(tmp_path / "five.mcap", bursts=5)
+    clean = open_reader(src)
+    end = clean._chunks[1][1]
+    data = src.read_bytes()
+    assert data[end] == 0x07  # a message index follows the chunk
+    (length,) = struct.unpack_from("<Q", data, end + 1)
+    _damage(src, tmp_path / "bad.mcap", end + 1, length + 3000)
+    rec = open_reader(tmp_path / "bad.mcap")
+    assert rec.counts == {"/trial/events": 250}
+    assert [m.payload for m in rec.messages()] == [m.payload for m in clean.messages()]
+    spans = [d for d in rec.damage if d.startswith("bytes ")]
+    assert spans == [f"bytes {end}-{clean._chunks[2][0] - 10}: record (opcode 0x07) "
+                     f"unreadable (ValueError: length {length + 3000} disagrees with its "
+                     "fields)"], rec.damage

@@ -43,7 +43,7 @@ from console.types import GestureReading, ModeEvent, Sample
 MAGIC = b"\x89MCAP0\r\n"
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
 _OP_CHUNK, _OP_ATTACHMENT, _OP_METADATA, _OP_DATA_END = 0x06, 0x09, 0x0C, 0x0F
-_OP_CHUNK_INDEX, _OP_STATISTICS = 0x08, 0x0B
+_OP_MESSAGE_INDEX, _OP_CHUNK_INDEX, _OP_STATISTICS = 0x07, 0x08, 0x0B
 _PARSED = frozenset({_OP_FOOTER, _OP_CHUNK, _OP_ATTACHMENT, _OP_METADATA, _OP_DATA_END,
                      _OP_CHUNK_INDEX, _OP_STATISTICS})
 _KNOWN_OPS = frozenset(range(0x01, 0x10))
@@ -389,6 +389,12 @@ def _scan(rec: Recording, src: _Bytes) -> None:  # noqa: C901 - one linear walk
         hdr = src.read(pos, 9)
         op = hdr[0]
         (length,) = _U64.unpack_from(hdr, 1)
+        if op == _OP_CHUNK:
+            own = _chunk_length(src, pos)
+            if own is not None and own != length:
+                dmg.append(f"byte {pos}: chunk length field damaged (says {length} bytes, "
+                           f"the chunk's fields {own}): read by its fields")
+                length = own
         end = pos + 9 + length
         if op not in _KNOWN_OPS or end > n:
             nxt = resync(pos)
@@ -407,6 +413,7 @@ def _scan(rec: Recording, src: _Bytes) -> None:  # noqa: C901 - one linear walk
         # (the bodies of records it does not look into, e.g. message indexes, stay unread)
         body = src.read(pos + 9, length) if op in _PARSED else b""
         try:
+            _check_length(src, pos, op, length)
             if op == _OP_HEADER:
                 any_record = True
             elif op == _OP_CHUNK:
@@ -479,8 +486,14 @@ def _scan(rec: Recording, src: _Bytes) -> None:  # noqa: C901 - one linear walk
             if op == _OP_CHUNK and len(body) >= 16:
                 a, b = struct.unpack_from("<QQ", body)
                 extra = f"; its messages (log time {a / 1e9:.3f}-{b / 1e9:.3f} s) are lost"
-            dmg.append(f"bytes {pos}-{end - 1}: {what} unreadable ({type(e).__name__}: "
+            # Go on at the next record that checks out (a wrong length must not hide the
+            # good chunks after it), else after this record as its length says.
+            nxt = resync(pos) if op != _OP_FOOTER else -1
+            stop = nxt if nxt != -1 else end
+            dmg.append(f"bytes {pos}-{stop - 1}: {what} unreadable ({type(e).__name__}: "
                        f"{str(e)[:80]}){extra}")
+            pos = stop
+            continue
         pos = end
     if not any_record and head != MAGIC:
         rec.is_mcap = False
@@ -546,6 +559,42 @@ def _missing(lost: Counter, stats: Any, counts: dict[int, int],
             out.append(f"{sum(short.values())} of the {stats.message_count} messages the "
                        f"summary counts are not in the readable chunks ({names})")
     return out
+
+
+def _chunk_length(src: _Bytes, pos: int) -> int | None:
+    """The body length (bytes) the fields of the chunk record at ``pos`` add up to, when
+    the chunk they describe checks out (its CRC), else None."""
+    fixed = src.read(pos + 9, 32)  # start, end, uncompressed size, CRC, compression length
+    if len(fixed) < 32:
+        return None
+    (clen,) = struct.unpack_from("<I", fixed, 28)
+    records = src.read(pos + 9 + 32 + clen, 8) if clen <= 64 else b""
+    if len(records) < 8:
+        return None
+    own = 32 + clen + 8 + _U64.unpack(records)[0]
+    if pos + 9 + own > src.size:
+        return None
+    try:
+        _parse_chunk(src.read(pos + 9, own))
+    except Exception:  # noqa: BLE001 - a chunk that does not check out has no length
+        return None
+    return own
+
+
+def _check_length(src: _Bytes, pos: int, op: int, length: int) -> None:
+    """Raise ValueError when the length of a record the reader skips over (header,
+    message index) disagrees with what its own fields add up to."""
+    if op == _OP_MESSAGE_INDEX:  # channel id u16, array of (u64, u64) with a u32 length
+        head = src.read(pos + 9, 6)
+        entries = struct.unpack_from("<I", head, 2)[0] if len(head) == 6 else -1
+        if entries % 16 or length != 6 + entries:
+            raise ValueError(f"length {length} disagrees with its fields")
+    elif op == _OP_HEADER:  # two u32-prefixed strings
+        head = src.read(pos + 9, 4)
+        p = struct.unpack_from("<I", head)[0] if len(head) == 4 else length
+        lib = src.read(pos + 13 + p, 4) if p + 8 <= length else b""
+        if len(lib) < 4 or length != 8 + p + struct.unpack_from("<I", lib)[0]:
+            raise ValueError(f"length {length} disagrees with its fields")
 
 
 def _valid_record_at(src: _Bytes, pos: int) -> bool:
