@@ -26,6 +26,7 @@ from console.engine import (
 )
 from console.errors import EngineError
 from console.profiles import load_profile, parse_profile
+from console.recording import open_reader
 from console.types import Status
 
 DEMO = Path("profiles/demo-point.toml")
@@ -147,6 +148,26 @@ def test_plugin_fault_latches_and_holds_the_robot(how: str, faulty_dir: Path):
         session.tick(k * session.period_ns)
     assert np.allclose(session.state.position, held)
     session.close()
+
+
+@pytest.mark.parametrize("how", ["raise", "hang", "garbage", "nan"])
+def test_one_fault_is_one_event_line_and_one_recorded_event(how: str, faulty_dir: Path,
+                                                            tmp_path: Path):
+    """The mapper fails once (a headless run, recorded): the events show it once, the
+    recording holds one ``plugin_fault``, and the reason is the same in both."""
+    session = Session(_faulty_profile(how, faulty_dir), plugins_dir=faulty_dir,
+                      record=tmp_path / "f.mcap")
+    session.open()
+    session.start_trial()
+    for k in range(100):
+        session.tick(k * session.period_ns)
+    session.close()
+    lines = [e for e in session.events if "PLUGIN_FAULT" in e]
+    recorded = [m.payload for m in open_reader(tmp_path / "f.mcap").messages(["/trial/events"])
+                if m.payload.get("event") == "plugin_fault"]
+    assert len(lines) == 1 and len(recorded) == 1, (list(session.events), recorded)
+    assert "mapper faulty: map()" in recorded[0]["reason"]
+    assert lines[0].startswith(f"PLUGIN_FAULT: {recorded[0]['reason']}"), (lines, recorded)
 
 
 BLIND = '''
@@ -486,6 +507,52 @@ def test_a_call_kept_from_its_cpu_is_a_stall_not_a_hang(faulty_dir: Path):
     assert lines, out["events"]  # one line for each run of stalls, the latest in it
     took, cpu = (float(x) for x in re.findall(r"([0-9.]+) ms", lines[-1]))
     assert took > 20.0 and cpu <= 20.0, lines
+
+
+SLEEP_LOADED = """
+import json, os, subprocess, sys
+from pathlib import Path
+sys.path.insert(0, os.getcwd())
+from tests.test_engine import DEMO, Session, parse_profile
+core = sorted(os.sched_getaffinity(0))[0]
+os.sched_setaffinity(0, {core})
+other = subprocess.Popen([sys.executable, "-c", "import time\\nt = time.monotonic()\\n"
+                          "while time.monotonic() - t < 60: pass"])  # (on the same core)
+os.nice(19)  # every thread of the loop's process, the watchdog's too, waits for the core
+text = DEMO.read_text().replace('plugin = "passthrough"', 'plugin = "faulty"\\nhow = "hang"\\n'
+                                'at = 20').replace("f_max_n = 70.0", "f_max_n = 70.0\\n"
+                                                   "watchdog_s = 10.0")
+rows = []
+try:
+    for _ in range(int(sys.argv[2])):
+        profile = parse_profile(text, path=Path(sys.argv[1]) / "p.toml", plugins_dir=sys.argv[1])
+        session = Session(profile, plugins_dir=sys.argv[1], realtime=True, own_process=True)
+        session.open()
+        session.start_trial()
+        session.run_realtime(until=lambda: session.ticks >= 25)
+        rows.append({"message": session.safety.message, "stalls": session.stalls,
+                     "events": list(session.events)})
+        session.close()
+finally:
+    other.kill()
+print(json.dumps(rows))
+"""
+
+
+def test_a_call_that_sleeps_past_the_timeout_is_a_hang_on_a_loaded_machine(faulty_dir: Path):
+    """The mapper sleeps 0.3 s (plugin_timeout_s 20 ms) while another process has the
+    loop's only core and the loop's process runs at nice 19, its watchdog too (its wakes
+    come late): a hang every time, never a
+    stall, whatever the machine did (the watchdog is set not to latch: the loop judges)."""
+    run = subprocess.run([sys.executable, "-c", SLEEP_LOADED, str(faulty_dir), "3"],
+                         capture_output=True, text=True, timeout=300,
+                         cwd=Path(__file__).resolve().parent.parent)
+    assert run.returncode == 0, run.stderr
+    rows = json.loads(run.stdout.strip().splitlines()[-1])
+    assert len(rows) == 3
+    for row in rows:  # (the other plugins' calls may stall: the machine's, not theirs)
+        assert "mapper faulty: map() hung" in row["message"], row
+        assert not any(re.match(r"stall( ×\d+)?: mapper", e) for e in row["events"]), row
 
 
 def test_viewer_request_on_a_backend_without_one_is_reported_not_fatal():

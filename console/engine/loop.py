@@ -7,8 +7,10 @@ watchdog armed and the governor given each tick's measured ``dt``.
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import os
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -37,6 +39,8 @@ class Loop:
     tick: Any
     _idle_request: IdleLatencyRequest | None
     _tick_usage: Any
+    _tick_sched: bytes | None
+    _sched_fd: int | None
 
     def claim_loop_thread(self, *, alone: bool = False) -> str:
         """Give the calling thread a real-time loop's scheduling; say what it got.
@@ -95,6 +99,10 @@ class Loop:
         gc.collect()
         gc.freeze()
         self.watchdog.arm()
+        with contextlib.suppress(OSError, AttributeError):  # (``Session._queued_s``)
+            self._sched_fd = os.open(
+                f"/proc/self/task/{threading.get_native_id()}/schedstat", os.O_RDONLY)
+        sched = self._sched_fd
         try:
             t0 = time.monotonic_ns()
             k = 0
@@ -105,7 +113,8 @@ class Loop:
                 t_tick = time.monotonic_ns()
                 if RUSAGE_THREAD is not None:
                     self._tick_usage = getrusage(RUSAGE_THREAD)
-                    self._tick_contended = self.watchdog.contended
+                    if sched is not None:
+                        self._tick_sched = os.pread(sched, 64, 0)
                 self.tick(t_tick, (t_tick - previous) * 1e-9 if previous else None)
                 previous = t_tick
                 t_between = time.monotonic_ns()
@@ -125,5 +134,8 @@ class Loop:
                     time.sleep((deadline - now) / 1e9)
         finally:
             self.watchdog.disarm()
-            self._tick_usage = None
+            self._tick_usage = self._tick_sched = None
+            if sched is not None:
+                self._sched_fd = None
+                os.close(sched)
             gc.unfreeze()

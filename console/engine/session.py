@@ -13,6 +13,8 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
+import os
+import threading
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import replace
@@ -76,6 +78,10 @@ STAGES = ("inputs", "fsm", "mapper", "governor", "backend", "task", "record")
 """The tick's stages, in order (``Session.stage_ns``)."""
 
 
+class LoopAbandoned(BaseException):  # noqa: N818 - not an error: the loop's way out
+    """Ends the loop's thread of an abandoned session when its hung call returns."""
+
+
 def _valid_command(cmd: Any) -> bool:
     """A ``Command`` with a finite (6,) array twist and a finite or absent gripper."""
     if not (isinstance(cmd, Command) and isinstance(cmd.twist, np.ndarray)
@@ -123,7 +129,10 @@ class Session(Guarded, Outputs, Loop):
         self.watchdog = Watchdog(watch_s if own_process else max(watch_s, SHARED_HANG_FLOOR_S),
                                  lambda reason: latch_and_hold(self, reason))
         self.abandoned = False
-        """A latched loop that did not come back was left behind (``run_watched``)."""
+        """A latched loop that did not come back was left behind (``run_watched``): when
+        its call returns, the loop ends there (``LoopAbandoned``), recording nothing."""
+        self.loop_thread: int | None = None
+        """``threading.get_ident()`` of the thread ``run_watched`` runs the loop in."""
         effective = profile.effective()
         base = PluginContext(seed=self.seed, period_s=self.period_s, user_dir=user_dir(),
                              profile_name=profile.name, profile=effective,
@@ -175,7 +184,10 @@ class Session(Guarded, Outputs, Loop):
         self.stalls = 0
         """Plugin calls past ``hang_s`` that were the machine's, not the plugin's."""
         self._tick_usage: Any = None  # the loop thread's rusage at this tick's start
-        self._tick_contended = 0  # the watchdog's ``contended`` then
+        self._tick_sched: bytes | None = None  # ... its schedstat then (``_queued_s``)
+        self._sched_fd: int | None = None  # the loop thread's schedstat, open (run_realtime)
+        self._fault_said = False  # PLUGIN_FAULT's event line is in ``events`` already
+        self._hang_returned = ""  # what a call the watchdog latched on told when it returned
         self._stall_run = 0  # stalls in the events' last line
         self.stage_ns: dict[str, int] | None = None
         if stage_timing:
@@ -329,11 +341,15 @@ class Session(Guarded, Outputs, Loop):
             out = fn(*args)
         except BaseException as exc:
             wd.call = None
+            if self.abandoned:
+                self._stop_if_abandoned()
             if is_shutdown(exc, before):
                 raise
             self._fault(f"{who}: {fn.__name__}() {raised(exc)}")
             return fallback
         wd.call = None
+        if self.abandoned:
+            self._stop_if_abandoned()
         elapsed = _clock() - t0
         if elapsed > self.hang_s:
             self._overran(f"{who}: {fn.__name__}()", elapsed)
@@ -344,45 +360,69 @@ class Session(Guarded, Outputs, Loop):
 
     def _overran(self, who: str, elapsed: float) -> None:
         """A call took longer than ``hang_s``: a hang (PLUGIN_FAULT), unless the thread
-        was kept from its CPU. In a real-time loop the thread's usage at the tick's start
-        tells: a call that neither slept (no voluntary context switch) nor ran on the CPU
-        for ``hang_s`` since then spent the time preempted, or on a virtual CPU the host
-        had stopped (with paravirtual steal accounting, steal time is not the thread's CPU
-        time; without it a stall still counts as a hang); that stall is recorded, and
-        counted in ``stalls``, but blames no plugin."""
+        was kept from its CPU. In a real-time loop the thread's usage and run-queue wait
+        (schedstat) since the tick's start tell: a call whose time less that wait is within
+        ``hang_s`` waited for a CPU, and one that neither slept (no voluntary context
+        switch) nor ran on the CPU for ``hang_s`` spent it on a virtual CPU the host had
+        stopped (with paravirtual steal accounting, steal time is not the thread's CPU
+        time); that stall is recorded, and counted in ``stalls``, but blames no plugin. A
+        call that slept past ``hang_s`` is a hang however loaded the machine is. After a
+        watchdog latch, what the call tells when it returns goes into the watchdog's one
+        event (``drain_events``)."""
         at_start = self._tick_usage
-        why = ""
+        why, stalled, cpu_s = "", False, 0.0
         if at_start is not None:
             now = getrusage(RUSAGE_THREAD)
             cpu_s = (now.ru_utime + now.ru_stime) - (at_start.ru_utime + at_start.ru_stime)
-            waits = max(now.ru_nvcsw - at_start.ru_nvcsw  # not the watchdog's GIL hand-overs
-                        - 2 * (self.watchdog.contended - self._tick_contended), 0)
+            waits = now.ru_nvcsw - at_start.ru_nvcsw
+            queued_s = self._queued_s()
             why = (f"; since the tick began {cpu_s * 1e3:.1f} ms on the CPU and "
-                   f"{waits} voluntary context switch{'es' * (waits != 1)}")
-            if waits == 0 and cpu_s <= self.hang_s:
-                self.stalls += 1
-                what = (f"{who} took {elapsed * 1e3:.1f} ms, {cpu_s * 1e3:.1f} ms of it on "
-                        f"the CPU (the machine ran other work)")
-                if self.events and self.events[-1].startswith("stall"):  # one line a run
-                    self._stall_run += 1
-                    self.events[-1] = f"stall ×{self._stall_run}: {what}"
-                else:
-                    self._stall_run = 1
-                    self.events.append(f"stall: {what}")
-                self._log_event("stall", {"call": who, "elapsed_ms": elapsed * 1e3,
-                                          "cpu_ms": cpu_s * 1e3})
-                return
-        reason = f"{who} hung {elapsed * 1e3:.1f} ms (> {self.hang_s * 1e3:.1f} ms{why})"
-        if self.watchdog.latched_at is not None:  # it latched first; now the whole story
-            assert self.governor is not None  # a session that ticks is open
-            self.governor.reasons[Status.PLUGIN_FAULT] = reason
-            self._log_event("plugin_fault", {"reason": reason})
-        self._fault(reason)
+                   f"{waits} voluntary context switch{'es' * (waits != 1)}, "
+                   f"{queued_s * 1e3:.1f} ms waiting for a CPU")
+            stalled = elapsed - queued_s <= self.hang_s or (waits == 0 and cpu_s <= self.hang_s)
+        if self.watchdog.latched_at is not None:  # it latched first, naming the call
+            if not self._hang_returned:
+                self._hang_returned = f"; the call returned after {elapsed * 1e3:.1f} ms{why}"
+            return
+        if stalled:
+            self.stalls += 1
+            what = (f"{who} took {elapsed * 1e3:.1f} ms, {cpu_s * 1e3:.1f} ms of it on "
+                    f"the CPU (the machine ran other work)")
+            if self.events and self.events[-1].startswith("stall"):  # one line a run
+                self._stall_run += 1
+                self.events[-1] = f"stall ×{self._stall_run}: {what}"
+            else:
+                self._stall_run = 1
+                self.events.append(f"stall: {what}")
+            self._log_event("stall", {"call": who, "elapsed_ms": elapsed * 1e3,
+                                      "cpu_ms": cpu_s * 1e3})
+            return
+        self._fault(f"{who} hung {elapsed * 1e3:.1f} ms (> {self.hang_s * 1e3:.1f} ms{why})")
+
+    def _stop_if_abandoned(self) -> None:
+        """On the loop's thread of an abandoned session (``run_watched`` left it behind in
+        a hung call and closed the session): end the loop here, recording nothing more.
+
+        Raises:
+            LoopAbandoned: on that thread (``run_watched`` expects it).
+        """
+        if threading.get_ident() == self.loop_thread:
+            raise LoopAbandoned(f"{self.profile.name}: the loop was left behind")
+
+    def _queued_s(self) -> float:
+        """The loop thread's run-queue wait since the tick began (s; 0 where unknown)."""
+        fd, at_start = self._sched_fd, self._tick_sched
+        try:
+            return (int(os.pread(fd, 64, 0).split()[1]) - int(at_start.split()[1])) * 1e-9
+        except (OSError, TypeError, ValueError, IndexError):
+            return 0.0
 
     def _fault(self, reason: str) -> None:
+        """Latch PLUGIN_FAULT: the first fault is one event line and one recorded event."""
         assert self.governor is not None
         if Status.PLUGIN_FAULT not in self.governor.latched:
             self.events.append(f"PLUGIN_FAULT: {reason}")
+            self._fault_said = True  # (``_count_safety`` adds no second line)
             self._log_event("plugin_fault", {"reason": reason})
         self.governor.latch(Status.PLUGIN_FAULT, reason)
 
@@ -533,7 +573,7 @@ class Session(Guarded, Outputs, Loop):
         """The per-tick channels as one record; /tf every 10th tick. A failed recording
         holds the robot."""
         rec = self.recorder
-        if rec is not None and not self.abandoned:  # (left behind: the caller closed it)
+        if rec is not None:
             rec.log_tick(now_ns, cmd, governed, self.safety.code, new_state,
                          self.vibration if self.sinks else None, self.ticks % 10 == 0)
             if len(self.feedback) > 1:
@@ -569,11 +609,18 @@ class Session(Guarded, Outputs, Loop):
                                                     "gripper": self.fsm.gripper})
 
     def _count_safety(self, now_ns: int) -> None:
+        """Count and show the statuses that became active (a PLUGIN_FAULT that ``_fault``
+        or the watchdog's event already showed is not shown again); record ``/safety``."""
         active = self.safety.active
         if active == self._active_prev:
             return
+        if self.watchdog.pending:  # a watchdog latch: its event line first
+            drain_events(self)
         for code in active - self._active_prev:
             self.safety_events[code.name] += 1
+            if code is Status.PLUGIN_FAULT and self._fault_said:
+                self._fault_said = False
+                continue
             self.events.append(f"{code.name}: {self.safety.message}" if code is self.safety.code
                                else code.name)
         if self.recorder is not None:
@@ -608,6 +655,8 @@ class Session(Guarded, Outputs, Loop):
         assert self.governor is not None and self.state is not None  # the session is open
         self.governor.recover()
         self.watchdog.latched_at = None  # it judges again
+        self._fault_said = False
+        self._hang_returned = ""
         self._call(self._name(self.mapper), self.mapper.reset, self.state)
         self.events.append("recover: latches cleared; robot held until new motion")
 

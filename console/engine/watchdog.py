@@ -22,7 +22,6 @@ from __future__ import annotations
 import collections
 import contextlib
 import os
-import sys
 import threading
 import time
 from collections.abc import Callable
@@ -54,9 +53,6 @@ class Watchdog:
         self.stage = ""
         self.done = 0.0
         self.armed = False
-        self.contended = 0
-        """Wakes that took the GIL from a running loop (each costs the loop thread voluntary
-        context switches that ``Session._overran`` does not count against a call)."""
         self.latched_at: float | None = None
         """``perf_counter`` time (s) of the watchdog's latch (None: none yet)."""
         self.alarm: threading.Event | None = None
@@ -136,19 +132,13 @@ class Watchdog:
         with contextlib.suppress(OSError, AttributeError):
             mine = os.sched_getaffinity(0)
         wake = min(self.timeout_s / 4, WAKE_MAX_S)
-        late = sys.getswitchinterval() / 2  # a wake this late waited for the GIL
         seen, cpu0, delay0 = -1.0, 0.0, 0.0
-        due = _clock() + wake
         while not self._quit.acquire(timeout=wake):  # (a C call: cheaper than an Event)
             if not self.armed or self.latched_at is not None:
-                due = _clock() + wake
                 continue
-            if _clock() - due > late:  # the loop gave the GIL up to this thread
-                self.contended += 1
             if self._sched is not None:
                 self._follow_loop(mine)
-            now = due = _clock()
-            due += wake
+            now = _clock()
             done = self.done
             if now - done <= wake:
                 continue  # on time (no file read: this thread holds the GIL briefly)
@@ -212,6 +202,7 @@ def run_watched(session: Any, until: Callable[[], bool]) -> None:
     wd.alarm = wake
 
     def loop() -> None:
+        session.loop_thread = threading.get_ident()
         try:
             session.run_realtime(until=lambda: session.abandoned or until())
         except BaseException as exc:  # handed to the caller's thread
@@ -245,6 +236,11 @@ def drain_events(session: Any) -> None:
     pending = session.watchdog.pending
     while pending:
         event = pending.popleft()
+        back, session._hang_returned = session._hang_returned, ""
+        if back:  # the hung call came back: what it told, in the same event
+            event["returned"] = back.removeprefix("; ")
+            session.governor.reasons[Status.PLUGIN_FAULT] = event["reason"] + back
         hold = "" if event["hold"] == "ok" else f"; backend.hold() {event['hold']}"
-        session.events.append(f"PLUGIN_FAULT: {event['reason']}{hold}")
+        session.events.append(f"PLUGIN_FAULT: {event['reason']}{hold}{back}")
+        session._fault_said = True
         session._log_event("plugin_fault", event)

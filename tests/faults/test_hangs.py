@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from console.recording import open_reader
+from console.types import Status
 
 from .harness import STAGES, hang_trial, plugins_dir, profile_text
 
@@ -141,3 +142,72 @@ def test_a_raising_hold_is_recorded_and_the_governor_still_stops(folder: Path) -
     hold = session.backend.holds[0]
     after = [v for t, v in session.backend.sends if t > hold]
     assert after and max(after) == 0.0  # the governed output is zero all the same
+
+
+def _faults(session, path: Path) -> tuple[list[str], list[dict]]:
+    """The session's PLUGIN_FAULT event lines and the recording's ``plugin_fault`` events."""
+    lines = [e for e in session.events if "PLUGIN_FAULT" in e]
+    rec = open_reader(path)
+    return lines, [m.payload for m in rec.messages(["/trial/events"])
+                   if m.payload.get("event") == "plugin_fault"]
+
+
+def test_a_hang_the_watchdog_latched_on_is_one_line_and_one_recorded_event(
+        folder: Path, tmp_path: Path) -> None:
+    """The mapper sleeps 0.2 s once, the watchdog latches, the call returns inside the
+    run: one event line and one recorded ``plugin_fault`` (the watchdog's, with what the
+    call told when it returned), and the safety message says both."""
+    from console.engine import Session
+    from console.profiles import parse_profile
+
+    text = profile_text("mapper", "once", hang_s=0.2)
+    profile = parse_profile(text, path=folder / "p.toml", plugins_dir=folder)
+    session = Session(profile, plugins_dir=folder, realtime=True, own_process=True,
+                      record=tmp_path / "one.mcap")
+    session.open()
+    try:
+        session.run()
+    finally:
+        session.close()
+    lines, recorded = _faults(session, tmp_path / "one.mcap")
+    assert len(lines) == 1 and "watchdog" in lines[0], list(session.events)
+    (event,) = recorded
+    assert event["watchdog"] is True and "mapper hang-mapper: map() hung ≥ " in event["reason"]
+    assert event["returned"].startswith("the call returned after "), event
+    assert lines[0].endswith("; " + event["returned"]), lines
+    assert session.governor.reasons[Status.PLUGIN_FAULT] == \
+        f"{event['reason']}; {event['returned']}"
+
+
+def test_an_abandoned_loop_records_nothing_when_its_call_returns(folder: Path,
+                                                                 tmp_path: Path) -> None:
+    """The run ends 0.5 s after the latch while the mapper's call (1.5 s) still hangs; the
+    session is closed, and when the call returns the loop ends there: nothing of the
+    session changes after close (no event, no tick, no reason) and the file stays as it
+    was closed."""
+    import threading
+    import time
+
+    from console.engine import Session
+    from console.profiles import parse_profile
+
+    text = profile_text("mapper", "once", hang_s=1.5)
+    profile = parse_profile(text, path=folder / "p.toml", plugins_dir=folder)
+    path = tmp_path / "left.mcap"
+    session = Session(profile, plugins_dir=folder, realtime=True, own_process=True,
+                      record=path)
+    session.open()
+    try:
+        session.run()
+    finally:
+        session.close()
+    assert session.abandoned
+    (loop,) = [t for t in threading.enumerate() if t.name == "teleop-loop"]
+    closed = (list(session.events), session.ticks, dict(session.governor.reasons),
+              path.read_bytes())
+    loop.join(5.0)
+    assert not loop.is_alive()
+    time.sleep(0.05)
+    assert (list(session.events), session.ticks, dict(session.governor.reasons),
+            path.read_bytes()) == closed
+    assert open_reader(path).complete
