@@ -23,21 +23,3 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 def _user_dir(teleop_user_dir):
     """Point TELEOP_USER_DIR at a temporary folder for every test (console.testing)."""
     return teleop_user_dir
-
-
-@pytest.fixture(autouse=True)
-def _own_scheduling():
-    """Give the test's thread back the scheduling and cores it had: an in-process
-    real-time run (``teleop run --realtime`` called as a function) leaves its thread
-    SCHED_FIFO on one core, which later tests, and every process they fork, would
-    inherit."""
-    if not hasattr(os, "sched_getscheduler"):
-        yield
-        return
-    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
-    cores = os.sched_getaffinity(0)
-    yield
-    if (os.sched_getscheduler(0), os.sched_getparam(0)) != (policy, param):
-        os.sched_setscheduler(0, policy, param)
-    if os.sched_getaffinity(0) != cores:
-        os.sched_setaffinity(0, cores)

@@ -66,9 +66,6 @@ def _console_on_a_pty(tmp_path: Path) -> tuple[int, int]:
     env = {**os.environ, "TELEOP_USER_DIR": str(tmp_path), "TERM": "xterm-256color"}
     pid, master = pty.fork()
     if pid == 0:  # the child: session leader on the pty's slave side
-        # as a login shell starts it: normal scheduling (an earlier real-time test may have
-        # left this thread SCHED_FIFO, which a fork inherits)
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
         os.chdir(ROOT)
         os.execve(sys.executable, [sys.executable, "-c", WRAPPER, sys.executable, "-m",
                                    "console.cli", "console", "--profile",

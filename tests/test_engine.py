@@ -623,6 +623,42 @@ def test_the_loop_thread_claims_its_core_and_fifo_priority_where_permitted(prio)
     assert os.sched_getscheduler(0) == os.SCHED_OTHER  # the test's own thread is untouched
 
 
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="Linux scheduling API")
+@pytest.mark.parametrize("how", ["session", "teleop run"])
+def test_a_closed_real_time_session_gives_its_thread_back_its_scheduling(how, capsys):
+    """A thread at SCHED_RR 3 on every core runs a real-time session (its loop claims a
+    core and SCHED_FIFO 50 where permitted): once the session closed, the thread's policy,
+    priority and cores are the ones it had."""
+    from console.cli import main as teleop
+
+    def run():
+        with __import__("contextlib").suppress(OSError):  # (where permitted)
+            os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(3))
+        before = (os.sched_getscheduler(0), os.sched_getparam(0), os.sched_getaffinity(0))
+        if how == "session":
+            session = Session(load_profile(DEMO, overrides=["engine.rt_priority=50"]),
+                              realtime=True, own_process=True)
+            session.open()
+            claimed = session.claim_loop_thread()
+            during = (os.sched_getscheduler(0), os.sched_getaffinity(0))
+            session.start_trial()
+            session.run_realtime(until=lambda: session.ticks >= 20)
+            session.close()
+        else:
+            claimed, during = "", None
+            assert teleop(["run", "--profile", "demo-point", "--realtime", "--duration", "0.1",
+                           "--set", "engine.rt_priority=50", "--json"]) == 0
+        after = (os.sched_getscheduler(0), os.sched_getparam(0), os.sched_getaffinity(0))
+        return before, claimed, during, after
+
+    before, claimed, during, after = _in_thread(run)
+    if during is not None and _fifo_permitted():
+        assert during[0] == os.SCHED_FIFO, claimed
+    if during is not None and len(before[2]) >= 2:
+        assert len(during[1]) == 1, claimed
+    assert after == before
+
+
 @pytest.mark.parametrize("ticks", [1, 7, 999, 1000, 1001, 5000, (1 << 17) + 300, 3 << 17])
 def test_the_status_panels_tick_p99_is_numpys_over_the_newest_1000_ticks(ticks):
     from console.engine import RING

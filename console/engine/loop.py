@@ -39,6 +39,7 @@ class Loop:
     tick: Any
     _idle_request: IdleLatencyRequest | None
     _tick_usage: Any
+    _claimed: tuple[int, int, Any, set[int]] | None  # (tid, policy, param, cores) before
     _tick_sched: bytes | None
     _sched_fd: int | None
 
@@ -54,9 +55,13 @@ class Loop:
         thread of this process and of its child processes (the recording's writer, native
         library threads) moves to the remaining cores first, so the loop has its core to
         itself. While the session is open (until ``close()``) the core holds an
-        ``IdleLatencyRequest`` of ``engine.rt_idle_latency_us`` (-1: none). Linux only;
-        elsewhere nothing changes.
+        ``IdleLatencyRequest`` of ``engine.rt_idle_latency_us`` (-1: none), and ``close()``
+        gives the thread back the policy, priority and cores it had before the first claim
+        (``restore_loop_thread``). Linux only; elsewhere nothing changes.
         """
+        if self._claimed is None and hasattr(os, "sched_getscheduler"):
+            self._claimed = (threading.get_native_id(), os.sched_getscheduler(0),
+                             os.sched_getparam(0), os.sched_getaffinity(0))
         notes = []
         cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
         core = self._loop_core()
@@ -76,6 +81,17 @@ class Loop:
         if note:
             self.events.append(f"engine: {note}")
         return note
+
+    def restore_loop_thread(self) -> None:
+        """Give the thread ``claim_loop_thread`` claimed the scheduling policy, priority
+        and cores it had before (from any thread; idempotent)."""
+        claimed, self._claimed = self._claimed, None
+        if claimed is None:
+            return
+        tid, policy, param, cores = claimed
+        with contextlib.suppress(ProcessLookupError):  # that thread has ended: nothing to do
+            os.sched_setscheduler(tid, policy, param)
+            os.sched_setaffinity(tid, cores)
 
     def _loop_core(self) -> int:
         """``core``, or ``loop_core``'s choice among this thread's cores (kept in ``core``;

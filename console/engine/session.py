@@ -207,6 +207,7 @@ class Session(Guarded, Outputs, Loop):
         self._opened = False
         self._homed_at = -1  # self.ticks when the task was last reset and the robot homed
         self._idle_request: IdleLatencyRequest | None = None
+        self._claimed: tuple[int, int, Any, set[int]] | None = None  # (``claim_loop_thread``)
         self.core = core
         """The real-time loop's core (None: ``loop_core``'s, once it is needed)."""
         self._handlers: dict[str, Callable[[Any], None]] = {  # CommandKind -> handler
@@ -244,10 +245,11 @@ class Session(Guarded, Outputs, Loop):
 
     def close(self) -> None:
         """Stop the robot, close plugins, finish the recording, give the loop's core its
-        idle states back (idempotent)."""
+        idle states back and the loop's thread its scheduling (idempotent)."""
         if self._idle_request is not None:
             self._idle_request.release()
             self._idle_request = None
+        self.restore_loop_thread()
         if not self._opened:
             return
         self._opened = False
