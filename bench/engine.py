@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from console.engine import Session, run_headless
+from console.engine.session import STAGES
 from console.profiles import parse_profile
 from console.types import Command, TaskSetup
 
@@ -37,7 +38,7 @@ def watchdog_cost(session: Session, tick_p50_us: float, n: int = 200_000) -> Non
     session._call = inner
     per_tick = calls[0] / 1000
     wd, fn, clock = session.watchdog, session.backend.step, time.perf_counter
-    stages = ("inputs", "fsm", "mapper", "governor", "backend", "task", "record", "")
+    stages = (*STAGES, "")  # "": the tick's end
     rounds = int(round(per_tick))
     t0 = time.perf_counter_ns()
     for _ in range(n):

@@ -103,6 +103,7 @@ pytestmark = pytest.mark.skipif(sys.platform != "linux",
                                 reason="pseudo-terminal hang-up is Linux's here")
 
 
+@pytest.mark.timing
 def test_a_terminal_hangup_estops_closes_the_recording_and_exits_129(tmp_path: Path) -> None:
     pid, master = _console_on_a_pty(tmp_path)
     terminal = _Terminal(master)

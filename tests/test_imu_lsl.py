@@ -431,6 +431,11 @@ def test_one_stream_per_sensor_by_name_or_source_id():
         assert src.stream_layouts()[f"serial-{tag}-UA"] == (
             "teleop: upper_arm.qw upper_arm.qx upper_arm.qy upper_arm.qz upper_arm.gx "
             "upper_arm.gy upper_arm.gz")
+        # each stream is read as the segment ``streams`` names it for, in the body's order
+        read_as = {key: {ch.partition(".")[0] for ch in text.split()[1:]}
+                   for key, text in src.stream_layouts().items()}
+        assert [read_as[key] for key in (f"dot-pelvis-{tag}", f"serial-{tag}-UA",
+                                         f"dot-forearm-{tag}")] == [{seg} for seg in segs]
         assert _wait(lambda: src.health(time.monotonic_ns()).note, 3.0)
         # one sensor lost: no samples, disconnected
         pushers[1].running.clear()
@@ -440,7 +445,6 @@ def test_one_stream_per_sensor_by_name_or_source_id():
         src.close()
         for p in pushers:
             p.close()
-    assert segs == ("pelvis", "upper_arm", "forearm")
 
 
 PROFILE_WITH_LAYOUT = """

@@ -1,6 +1,8 @@
 """``teleop run``'s exit codes, and SIGINT/SIGTERM sent to a real run: the loop stops, the
 last governed command is zero, the trial's result and the recording's footer are written,
-and the process exits 130/143 within 1 s."""
+and the process exits 130/143 within 1 s of the signal in real time, within 3 s in
+simulated time (which outruns the recording's writer: its close waits for the backlog,
+1.1-1.5 s at load 9-10)."""
 
 from __future__ import annotations
 
@@ -99,6 +101,7 @@ def test_a_failed_recording_exits_4(tmp_path: Path) -> None:
     assert proc.returncode == 4, err  # 4 wins over the latch the failure causes
 
 
+@pytest.mark.timing
 @pytest.mark.parametrize("realtime", [True, False], ids=["realtime", "headless"])
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)],
                          ids=["SIGTERM", "SIGINT"])
@@ -117,8 +120,8 @@ def test_a_signal_stops_the_robot_and_closes_the_recording(tmp_path: Path, sig: 
     out, err = proc.communicate(timeout=30)
     exit_s = (time.monotonic_ns() - t_sig) / 1e9
     assert proc.returncode == code, err
-    if realtime:  # simulated time outruns the writer: its close waits for the backlog
-        assert exit_s <= 1.0, f"exited {exit_s:.2f} s after the signal"
+    bound_s = 1.0 if realtime else 3.0  # simulated time: the writer's backlog first
+    assert exit_s <= bound_s, f"exited {exit_s:.2f} s after the signal"
     report = _report(out)
     assert report["latched"] == [] and report["recording_error"] == ""
     rec = open_reader(path)

@@ -61,8 +61,7 @@ def _assert_latched_run(code: int, rep: dict, err: str, reason: str, path: Path)
     assert rep is not None, err
     assert rep["latched"] == ["PLUGIN_FAULT"], rep
     assert rep["success"] is False, rep  # the trial failed
-    if hasattr(cli, "EXIT_LATCHED"):
-        assert code == cli.EXIT_LATCHED, (code, err)
+    assert code == cli.EXIT_LATCHED, (code, err)
     rec, events, safety, results = recorded_events(path)
     assert rec.complete, rec.damage
     faults = [e["reason"] for e in events if e.get("event") == "plugin_fault"]
@@ -166,8 +165,7 @@ def test_an_observer_that_fails_is_a_plugin_fault(name, reason, bad_dir, tmp_pat
     code, rep, err = teleop_run(bad_dir, profile_text(name=name), "--duration", "0.1",
                                 "--record", str(path), capsys=capsys)
     assert rep is not None and rep["latched"] == ["PLUGIN_FAULT"], (rep, err)
-    if hasattr(cli, "EXIT_LATCHED"):
-        assert code == cli.EXIT_LATCHED
+    assert code == cli.EXIT_LATCHED
     rec, events, _, results = recorded_events(path)
     assert rec.complete
     if name.endswith("start"):  # still open: in the recording, and the trial failed

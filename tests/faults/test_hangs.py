@@ -2,7 +2,8 @@
 input source, a backend step and a task update each hang once (1 s) or on every call
 (50 ms each), driving the real point and MuJoCo backends. The watchdog holds the robot
 within 100 ms of the hang's start, nothing moves after, and the run ends within 1 s of the
-latch with the fault recorded. Wall-clock bounds: under a loaded machine rerun once (the
+latch with the fault recorded. Wall-clock bounds (the tests marked `timing`): under a loaded
+machine rerun once (the
 ≥ 50-trial figures come from ``bench/hangs.py``)."""
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ def _check(row: dict, backend: str) -> None:
     assert row["to_exit"] <= EXIT_MS and row["to_closed"] <= EXIT_MS, row
 
 
+@pytest.mark.timing
 @pytest.mark.parametrize("how", ["once", "every"])
 @pytest.mark.parametrize("stage", list(STAGES))
 def test_a_hang_is_held_within_100_ms_and_ends_the_run_on_the_point_backend(
@@ -50,12 +52,14 @@ def test_a_hang_is_held_within_100_ms_and_ends_the_run_on_the_point_backend(
         _check(hang_trial(stage, how, folder, hang_s=1.0 if how == "once" else 0.05), "point")
 
 
+@pytest.mark.timing
 @pytest.mark.parametrize("how", ["once", "every"])
 def test_a_hung_mujoco_step_is_held_within_100_ms(how: str, folder: Path) -> None:
     _check(hang_trial("backend", how, folder, backend="mujoco",
                       hang_s=1.0 if how == "once" else 0.05), "mujoco")
 
 
+@pytest.mark.timing
 def test_the_watchdog_latch_is_recorded_and_the_recording_closed_complete(
         folder: Path, tmp_path: Path) -> None:
     """The loop is still inside the hung call when the run ends: the caller's thread
@@ -97,6 +101,7 @@ def test_after_recover_the_watchdog_latches_a_second_hang(folder: Path) -> None:
         session.close()
 
 
+@pytest.mark.timing
 def test_a_hold_that_raises_systemexit_neither_kills_the_watchdog_nor_keeps_the_run(
         folder: Path) -> None:
     """A plugin's SystemExit in ``hold()`` (called from the watchdog's thread) is recorded

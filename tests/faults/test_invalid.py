@@ -141,8 +141,7 @@ def test_teleop_run_reports_and_records_rejected_samples(realtime, bad_dir, tmp_
     assert report_main([str(path)]) == 0
     out = capsys.readouterr().out
     assert f"rejected samples (INVALID_INPUT): src {n} in 1 episode" in out, out
-    if hasattr(cli, "EXIT_OK"):
-        assert code == cli.EXIT_OK
+    assert code == cli.EXIT_OK
 
 
 def test_the_status_panel_shows_the_rejected_count_beside_the_source(bad_dir):

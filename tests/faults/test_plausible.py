@@ -47,8 +47,7 @@ def test_an_implausible_mapper_command_latches_naming_the_mapper(
     assert rep["latched"] == ["PLUGIN_FAULT"] and rep["success"] is False, rep
     assert faults == [f"mapper bad-mapper: map() {says}"], faults
     assert results[-1]["success"] is False
-    if hasattr(cli, "EXIT_LATCHED"):
-        assert code == cli.EXIT_LATCHED
+    assert code == cli.EXIT_LATCHED
 
 
 def test_implausible_factor_is_the_profiles(bad_dir, tmp_path, capsys):
