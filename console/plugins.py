@@ -30,12 +30,10 @@ from console import hookspecs
 from console.errors import PluginError
 from console.interfaces import (
     KINDS,
-    FeedbackSink,
     InputSource,
     Mapper,
     Option,
     Plugin,
-    RobotBackend,
     Task,
 )
 from console.scales import specs_problem
@@ -84,12 +82,6 @@ class Registry:
     plugins_dir: str | None = None
     """The one-off plugin folder this registry loaded (None: entry points only)."""
 
-    @property
-    def hook(self) -> Any:
-        """``pm.hook``: call a hook as ``registry.hook.session_started(session=...)``."""
-        assert self.pm is not None
-        return self.pm.hook
-
     def get_input_source(self, name: str) -> type[InputSource]:
         """The ``InputSource`` class registered as ``name``."""
         return self.get("input", name)  # type: ignore[return-value]
@@ -98,17 +90,9 @@ class Registry:
         """The ``Mapper`` class registered as ``name``."""
         return self.get("mapper", name)  # type: ignore[return-value]
 
-    def get_backend(self, name: str) -> type[RobotBackend]:
-        """The ``RobotBackend`` class registered as ``name``."""
-        return self.get("backend", name)  # type: ignore[return-value]
-
     def get_task(self, name: str) -> type[Task]:
         """The ``Task`` class registered as ``name``."""
         return self.get("task", name)  # type: ignore[return-value]
-
-    def get_feedback_sink(self, name: str) -> type[FeedbackSink]:
-        """The ``FeedbackSink`` class registered as ``name``."""
-        return self.get("feedback", name)  # type: ignore[return-value]
 
     def warnings(self) -> list[str]:
         """One line per plugin package that was skipped (for stderr)."""

@@ -15,13 +15,13 @@ import hashlib
 import math
 import os
 import re
-import stat
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from console.errors import PluginError, ProfileError
+from console.files import file_kind, open_regular
 from console.interfaces import Option
 from console.safety import SAFETY_OPTIONS, SafetyConfig, contradictions
 
@@ -205,33 +205,30 @@ def _not_a_file(path: Path) -> str:
         return "no such profile file"
     except OSError as exc:
         return f"cannot read: {exc.strerror or exc}"
-    if stat.S_ISDIR(mode):
+    what = file_kind(mode)
+    if what == "a directory":
         return "is a directory, not a profile file"
-    if not stat.S_ISREG(mode):
-        kind = "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else \
-            "a device"
-        return f"is {kind}, not a regular file: a profile must be a .toml file"
-    return ""
+    return f"is {what}, not a regular file: a profile must be a .toml file" if what else ""
 
 
 def read_profile_text(path: Path) -> str:
     """The text of a profile file; a FIFO, a device or a directory is refused without
-    blocking on it (opened non-blocking, checked by ``fstat``). A UTF-8 byte-order mark is
-    dropped (editors on Windows write one; TOML itself does not allow it)."""
+    blocking on it (``console.files.open_regular``). A UTF-8 byte-order mark is kept
+    (``parse_profile`` drops it)."""
     try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+        fd, what = open_regular(path)
     except OSError as exc:
         problem = _not_a_file(path) or f"cannot read: {exc.strerror or exc}"
         raise ProfileError([f"{path}: {problem}"]) from None
+    if what:
+        raise ProfileError([f"{path}: {_not_a_file(path) or 'not a regular file'}"])
     with os.fdopen(fd, "rb") as f:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            raise ProfileError([f"{path}: {_not_a_file(path) or 'not a regular file'}"])
         try:
             data = f.read()
         except OSError as exc:
             raise ProfileError([f"{path}: cannot read: {exc.strerror or exc}"]) from None
     try:
-        return data.decode("utf-8-sig")
+        return data.decode("utf-8")
     except UnicodeDecodeError as exc:
         line = data.count(b"\n", 0, exc.start) + 1
         raise ProfileError([f"{path}:{line}: not UTF-8 text ({exc.reason} at byte "

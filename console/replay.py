@@ -24,12 +24,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from console.errors import ConsoleError, PluginError, RecordingError
+from console.files import file_kind
 from console.interfaces import InputSource, Option
 from console.plausibility import SampleBounds
 from console.types import Sample, SourceHealth
 
 if TYPE_CHECKING:
     from console.engine import OperatorCommand
+    from console.plugins import Registry
     from console.recording import Recording
 
 COMPARED = ("success", "touch_violations", "boundary_violation", "total_time_s")
@@ -53,6 +55,8 @@ class ReplaySource(InputSource):
     options = (
         Option("file", "str", "", "the MCAP recording to replay (path)"),
         Option("role", "str", "", "the recorded role to replay (default: this role)"),
+        Option("plugins_dir", "str", "", "the plugin folder to find the recorded source's "
+               "plugin in, for its bounds (default: installed plugins only)"),
     )
 
     @classmethod
@@ -61,10 +65,13 @@ class ReplaySource(InputSource):
         path = options["file"]
         if not path:
             return ["file: no recording given (file = \"PATH.mcap\")"]
-        if not Path(path).expanduser().is_file():
-            what = "a directory" if Path(path).expanduser().is_dir() else "no such file"
-            return [f"file: {path!r}: {what}, not a recording"]
-        return []
+        try:
+            what = file_kind(os.stat(Path(path).expanduser()).st_mode)
+        except FileNotFoundError:
+            what = "no such file"
+        except OSError as exc:
+            what = f"cannot read ({exc.strerror or exc})"
+        return [f"file: {path!r}: {what}, not a recording"] if what else []
 
     def __init__(self, options: Any = None, context: Any = None) -> None:
         super().__init__(options, context)
@@ -88,10 +95,11 @@ class ReplaySource(InputSource):
         if not path:
             self._error = "no recording given (option file)"
             return
+        from console.plugins import registry
         from console.recording import open_reader
 
         try:
-            rec = open_reader(path)
+            rec = open_reader(Path(path).expanduser())  # as ``validate`` found it
         except RecordingError as exc:
             self._error = str(exc)
             return
@@ -108,7 +116,8 @@ class ReplaySource(InputSource):
         span = (self._samples[-1][0] - self._samples[0][0]) / 1e9
         self._rate = (len(self._samples) - 1) / span if span > 0 else 0.0
         # per replayed file: the recorded source's own bounds shadow the class's None
-        self.bounds = _recorded_bounds(rec.session, role)  # type: ignore[misc]
+        self.bounds = _recorded_bounds(  # type: ignore[misc]
+            rec.session, role, registry(self.opts["plugins_dir"] or None))
         self._loaded = True
 
     def close(self) -> None:
@@ -146,18 +155,16 @@ class ReplaySource(InputSource):
         return self._loaded and self._i >= len(self._samples)
 
 
-def _recorded_bounds(session: dict, role: str) -> SampleBounds | None:
-    """The declared bounds of the input plugin that recorded ``role`` (None when the
-    recording does not say which, or that plugin is not installed here)."""
+def _recorded_bounds(session: dict, role: str, plugins: Registry) -> SampleBounds | None:
+    """The declared bounds of the input plugin that recorded ``role``, found in
+    ``plugins`` (None when the recording does not say which, or it is not there)."""
     inputs = _json_dict(session.get("effective_profile")).get("input")
     spec = inputs.get(role) if isinstance(inputs, dict) else None
     plugin = spec.get("plugin") if isinstance(spec, dict) else None
     if not isinstance(plugin, str):
         return None
-    from console.plugins import registry
-
     try:
-        cls = registry().get("input", plugin)
+        cls = plugins.get("input", plugin)
         return cls.bounds if issubclass(cls, InputSource) else None
     except PluginError:
         return None
@@ -233,8 +240,10 @@ def replay_plan(file: str | Path, *, profile: str | None = None,
         raise ConsoleError(
             f"cannot match the profile's input roles ({', '.join(roles)}) to the recorded "
             f"ones ({', '.join(recorded_roles)}); use a profile with the recorded roles")
+    folder = getattr(registry, "plugins_dir", None) or prof.plugins_dir or ""
     prof = replace(prof, inputs={
-        role: PluginSpec("replay", {"file": str(path), "role": rec_role})
+        role: PluginSpec("replay", {"file": str(path), "role": rec_role,
+                                    "plugins_dir": str(folder)})
         for role, rec_role in mapping.items()})
     try:
         seed = int(s.get("seed", "0"))

@@ -21,13 +21,13 @@ import hashlib
 import json
 import math
 import os
-import stat
 import sys
 import tomllib
 from pathlib import Path
 from typing import Any
 
 from console.errors import ConsoleError, RecordingError
+from console.files import file_kind
 
 DEFAULT_F_THRESHOLD_N = 40.0
 DEFAULT_F_MAX_N = 70.0
@@ -373,11 +373,9 @@ def run(args: argparse.Namespace) -> int:
     """
     for p in args.files:
         with contextlib.suppress(OSError):  # (missing, a link loop: reported as unreadable)
-            mode = os.stat(p).st_mode
-            if not stat.S_ISREG(mode):
-                kind = ("a directory" if stat.S_ISDIR(mode) else "a FIFO"
-                        if stat.S_ISFIFO(mode) else "not a file")
-                print(f"teleop report: {p}: not a regular file ({kind})", file=sys.stderr)
+            what = file_kind(os.stat(p).st_mode)
+            if what:
+                print(f"teleop report: {p}: not a regular file ({what})", file=sys.stderr)
                 return 2
     files = [analyse(p) for p in args.files]
     rows = scoreboard(files)

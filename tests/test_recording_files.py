@@ -255,6 +255,21 @@ def test_report_on_a_fifo_is_one_line_and_exit_2(tmp_path: Path) -> None:
         open_reader(fifo)  # (no writer: it would wait for ever if it opened it blocking)
 
 
+def test_a_device_is_named_alike_by_the_report_the_reader_and_the_profile_loader() -> None:
+    """One check for every file a user names: ``/dev/null`` is "a device" to all three."""
+    from console.errors import ProfileError
+    from console.profiles import load_profile
+
+    out = subprocess.run([sys.executable, "-m", "console.cli", "report", os.devnull],
+                         capture_output=True, text=True, timeout=60, env=ENV)
+    assert out.returncode == 2, out
+    assert out.stderr.strip() == f"teleop report: {os.devnull}: not a regular file (a device)"
+    with pytest.raises(RecordingError, match=r"not a regular file \(a device\)$"):
+        open_reader(os.devnull)
+    with pytest.raises(ProfileError, match="is a device, not a regular file"):
+        load_profile(Path(os.devnull))
+
+
 def test_replay_of_a_symlink_loop_is_one_line(tmp_path: Path) -> None:
     a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
     a.symlink_to(b)

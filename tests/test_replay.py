@@ -254,3 +254,65 @@ def _trial_starts(path: Path) -> list[dict]:
     return [{"trial": m.payload["trial"], "t": m.log_time_ns}
             for m in open_reader(path).messages(["/trial/events"])
             if m.payload.get("event") == "trial_start"]
+
+
+BOUNDED = '''
+from console import SampleBounds, hookimpl
+from teleop_basic.scripted import ScriptedSource
+
+
+class Bounded(ScriptedSource):
+    name = "bounded-scripted"
+    description = "the scripted operator, with bounds of its own"
+    bounds = SampleBounds(ranges={"twist": (-7.0, 7.0)})
+
+
+@hookimpl
+def register_input_sources(register):
+    register(Bounded)
+'''
+
+
+def test_a_replayed_source_is_judged_by_the_bounds_of_the_plugin_that_recorded_it(
+        tmp_path: Path) -> None:
+    """The recorded source comes from a plugin folder: the replay finds it in the plugins
+    it was given (that folder), not among the installed ones only."""
+    from console.plugins import registry
+
+    folder = tmp_path / "plugins"
+    folder.mkdir()
+    (folder / "bounded.py").write_text(BOUNDED)
+    plugins = registry(folder)
+    bounds = plugins.get("input", "bounded-scripted").bounds
+    path = tmp_path / "b.mcap"
+    profile = load_profile("demo-point", overrides=['input.script.plugin="bounded-scripted"'],
+                           registry=plugins)
+    run_headless(profile, duration_s=0.2, record=path, registry=plugins)
+    plan = replay_plan(path, registry=plugins)
+    session = Session(plan["profile"], seed=plan["seed"], registry=plugins)
+    session.open()
+    try:
+        assert session.sources["script"].bounds == bounds
+    finally:
+        session.close()
+
+
+def test_a_replay_source_reads_the_file_its_validate_found(tmp_path: Path,
+                                                          monkeypatch) -> None:
+    """``~`` in ``file``: validate and open both expand it; a FIFO is named as one."""
+    monkeypatch.setenv("HOME", str(tmp_path))
+    path = tmp_path / "r.mcap"
+    recorded = _recording(path)
+    options = {"file": "~/r.mcap", "role": "", "plugins_dir": ""}
+    assert ReplaySource.validate(options) == []
+    src = ReplaySource(options, PluginContext(role="hand"))
+    src.open()
+    assert src.health(0).error == "" and src.health(0).connected
+    got = src.read(recorded[0][0])
+    assert got.t_ns == recorded[0][1].t_ns
+    np.testing.assert_array_equal(got.values["palm"], recorded[0][1].values["palm"])
+    import os
+
+    os.mkfifo(tmp_path / "fifo.mcap")
+    assert ReplaySource.validate({**options, "file": "~/fifo.mcap"}) == [
+        "file: '~/fifo.mcap': a FIFO, not a recording"]

@@ -16,7 +16,6 @@ import contextlib
 import json
 import os
 import re
-import stat
 import struct
 import zlib
 from collections import Counter
@@ -28,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from console.errors import RecordingError
+from console.files import open_regular
 from console.recording.schema import (
     _INPUT_SET,
     _TOPIC_IDS,
@@ -334,15 +334,11 @@ def open_reader(source: str | os.PathLike | bytes) -> Recording:
 
 def _open(name: str) -> _Bytes:
     """Open a recording for reading; one clear error when it is not a readable file."""
-    try:  # O_NONBLOCK: opening a FIFO does not wait for a writer
-        fd = os.open(name, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    try:
+        fd, kind = open_regular(name)
     except OSError as e:
         raise RecordingError(f"cannot read recording {name}: {e.strerror}") from None
-    mode = os.fstat(fd).st_mode
-    if not stat.S_ISREG(mode):
-        os.close(fd)
-        kind = ("a directory" if stat.S_ISDIR(mode) else "a FIFO" if stat.S_ISFIFO(mode)
-                else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "a socket")
+    if kind:
         raise RecordingError(f"cannot read recording {name}: not a regular file ({kind})")
     return _Bytes(fd)
 
