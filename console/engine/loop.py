@@ -147,7 +147,11 @@ class Loop:
                     behind = (now - deadline) // self.period_ns
                     k += int(behind)  # skip the periods already lost; never burst to catch up
                 else:
+                    wd = self.watchdog
+                    wd.pacing = True
                     time.sleep((deadline - now) / 1e9)
+                    wd.done = time.perf_counter()  # the watchdog's clock; then pacing ends
+                    wd.pacing = False
         finally:
             self.watchdog.disarm()
             self._tick_usage = self._tick_sched = None

@@ -11,7 +11,10 @@ backend to hold (``RobotBackend.hold()``) — neither waits for the loop. The ev
 A loop thread kept from its CPU (runnable, waiting on the run queue: the machine ran
 other work) is stalled, not hung: the run-queue delay the kernel accounts to it
 (``/proc/self/task/<tid>/schedstat``) does not count against ``timeout_s``, as
-``Session._overran`` does not blame a plugin for it either.
+``Session._overran`` does not blame a plugin for it either. Nor is a loop still in its own
+pacing sleep (``pacing``) past the deadline it asked for: on a virtual machine whose host
+takes the loop's CPU away (steal time; pauses of ≈ 100 ms measured here) that sleep's timer
+cannot fire, and the kernel accounts no run-queue delay for it.
 
 ``run_watched`` runs a real-time loop in a daemon thread so its caller returns
 ``EXIT_GRACE_S`` after a latch even when the hung call never returns.
@@ -52,6 +55,10 @@ class Watchdog:
         self.call: tuple[str, Callable, float] | None = None
         self.stage = ""
         self.done = 0.0
+        """``perf_counter`` time (s) the loop last showed life: a tick ended, or its pacing
+        sleep ended."""
+        self.pacing = False
+        """The loop is in its own sleep to the next deadline (never a hang: see ``_watch``)."""
         self.armed = False
         self.latched_at: float | None = None
         """``perf_counter`` time (s) of the watchdog's latch (None: none yet)."""
@@ -138,6 +145,8 @@ class Watchdog:
                 continue
             if self._sched is not None:
                 self._follow_loop(mine)
+            if self.pacing:  # read before ``done``: the loop writes them in the other order
+                continue  # asleep to a deadline ≤ 1 period away: late only if its CPU was gone
             now = _clock()
             done = self.done
             if now - done <= wake:

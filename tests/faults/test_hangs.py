@@ -202,12 +202,13 @@ def test_an_abandoned_loop_records_nothing_when_its_call_returns(folder: Path,
     session = Session(profile, plugins_dir=folder, realtime=True, own_process=True,
                       record=path)
     session.open()
+    before = set(threading.enumerate())  # an earlier test's abandoned loop may still hang
     try:
         session.run()
     finally:
         session.close()
     assert session.abandoned
-    (loop,) = [t for t in threading.enumerate() if t.name == "teleop-loop"]
+    (loop,) = [t for t in set(threading.enumerate()) - before if t.name == "teleop-loop"]
     closed = (list(session.events), session.ticks, dict(session.governor.reasons),
               path.read_bytes())
     loop.join(5.0)
@@ -216,3 +217,33 @@ def test_an_abandoned_loop_records_nothing_when_its_call_returns(folder: Path,
     assert (list(session.events), session.ticks, dict(session.governor.reasons),
             path.read_bytes()) == closed
     assert open_reader(path).complete
+
+
+@pytest.mark.parametrize("pacing", [True, False], ids=["pacing-sleep", "hung"])
+def test_a_loop_late_out_of_its_own_pacing_sleep_is_not_a_hang(pacing: bool) -> None:
+    """A loop thread still in its sleep to the next deadline 100 ms later (on a virtual
+    machine whose host took its CPU: the sleep's timer could not fire, and no run-queue
+    delay is accounted) is not hung; the same 100 ms outside that sleep is."""
+    import threading
+    import time
+
+    from console.engine.watchdog import Watchdog
+
+    hangs: list[str] = []
+    wd = Watchdog(0.024, hangs.append)
+    wd.start()
+
+    def loop() -> None:
+        wd.arm()
+        wd.pacing = pacing
+        time.sleep(0.1)
+        wd.done = time.perf_counter()
+        wd.pacing = False
+        time.sleep(0.01)
+        wd.disarm()
+
+    thread = threading.Thread(target=loop)
+    thread.start()
+    thread.join()
+    wd.stop()
+    assert bool(hangs) is not pacing, hangs
