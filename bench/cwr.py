@@ -11,12 +11,13 @@ Run: ``.venv/bin/python bench/cwr.py [N]``. Prints µs per sample and the ratios
 Paper reproduction (simulated operators, headless, in this file so tests can reuse it):
 ``bench/cwr.py tables [hand_point|spatial]`` — Tables 4–5: size and shape ratios (EEF
 path vs the operator's true hand path, principal extents) for equal scales 1, 3, 5, 6, 7
-and the ratios 3:5…5:3 and 4:6…6:4 (eps_a:eps_l) on the ``kinematic`` backend;
+and the ratios 3:5…5:3 and 4:6…6:4 (ε_l:ε_a, linear first as the paper prints them) on
+the ``kinematic`` backend;
 ``bench/cwr.py table6 [SEEDS] [hand_point|spatial]`` — Table 6: pick-place with the
 MuJoCo backend over the ratios 5:5…5:3 and 6:6…6:4, touch / boundary violations, force
 stops, total time, success rate, and the clutches the operators needed;
 ``reach_and_hold`` — the trade-off's two halves on the ``point`` backend (the short test).
-The twist frame defaults to ``hand_point`` (CHANGELOG.md, Decided).
+Every pair here is ``(eps_l, eps_a)``, linear first. The twist frame defaults to ``eq15``.
 """
 
 from __future__ import annotations
@@ -58,7 +59,7 @@ def best_of(fn, repeats: int = 3) -> float:
 
 
 def main(n: int = 5000) -> int:
-    eps_a, eps_l = 5.0, 4.0
+    eps_l, eps_a = 5.0, 4.0
     theta, theta_dot, quat, gyro, mount = make_samples(n)
     s_list = skeleton.SCREW_AXES_UNIT
 
@@ -83,7 +84,7 @@ def main(n: int = 5000) -> int:
     t_batch = best_of(run_batch)
     err = max(np.abs(ours - peer).max(), np.abs(batch["v"] - peer).max())
     us = lambda t: 1e6 * t / n  # noqa: E731
-    print(f"CWR twist, {n} samples (eps_a:eps_l = {eps_a:g}:{eps_l:g})")
+    print(f"CWR twist, {n} samples (ε_l:ε_a = {eps_l:g}:{eps_a:g})")
     print(f"  modern_robotics.JacobianSpace @ θ̇ : {us(t_peer):8.2f} µs/sample")
     print(f"  ours, per sample (IMU -> V')      : {us(t_ours):8.2f} µs/sample"
           f"   ratio {t_peer / t_ours:6.1f}x")
@@ -96,15 +97,16 @@ def main(n: int = 5000) -> int:
 
 
 EQUAL_SCALES = [(1, 1), (3, 3), (5, 5), (6, 6), (7, 7)]
+"""(eps_l, eps_a) pairs, linear first as the paper's Tables 4–6 print them."""
 RATIOS_5 = [(3, 5), (4, 5), (5, 5), (5, 4), (5, 3)]
 RATIOS_6 = [(4, 6), (5, 6), (6, 6), (6, 5), (6, 4)]
 TABLE6 = [(5, 5), (5, 4), (5, 3), (6, 6), (6, 5), (6, 4)]
 ROOT = __import__("pathlib").Path(__file__).resolve().parent.parent
 
 
-def circle_ratios(eps_a: float, eps_l: float, seed: int = 0, laps: int = 2,
+def circle_ratios(eps_l: float, eps_a: float, seed: int = 0, laps: int = 2,
                   backend: str = "kinematic", period_s: float = 0.002,
-                  twist_frame: str = "hand_point", prelude_s: float = 4.0) -> dict:
+                  twist_frame: str = "eq15", prelude_s: float = 4.0) -> dict:
     """One simulated circle drawing: EEF vs true-hand size and shape ratios."""
     from teleop_mujoco.tasks import size_shape
 
@@ -137,7 +139,7 @@ def circle_ratios(eps_a: float, eps_l: float, seed: int = 0, laps: int = 2,
         session.close()
     e_size, e_shape = size_shape(np.array(eef))
     h_size, h_shape = size_shape(np.array(hand))
-    return {"eps_a": eps_a, "eps_l": eps_l, "size_ratio": e_size / h_size,
+    return {"eps_l": eps_l, "eps_a": eps_a, "size_ratio": e_size / h_size,
             "shape_ratio": e_shape / h_shape, "eef_size_m": e_size, "hand_size_m": h_size,
             "samples": len(eef)}
 
@@ -148,11 +150,11 @@ def tables(seed: int = 0, **kw) -> list[dict]:
     for title, grid in (("Table 4: equal scales", EQUAL_SCALES),
                         ("Table 5a: ratios at eps 5", RATIOS_5),
                         ("Table 5b: ratios at eps 6", RATIOS_6)):
-        print(f"{title}  (eps_a:eps_l; size ratio = EEF/hand, shape ratio = EEF/hand)")
-        for ea, el in grid:
-            r = circle_ratios(ea, el, seed, **kw)
+        print(f"{title}  (ε_l:ε_a; size ratio = EEF/hand, shape ratio = EEF/hand)")
+        for el, ea in grid:
+            r = circle_ratios(el, ea, seed, **kw)
             rows.append(r)
-            print(f"  {ea}:{el}   size {r['size_ratio']:6.3f}   shape {r['shape_ratio']:6.3f}"
+            print(f"  {el}:{ea}   size {r['size_ratio']:6.3f}   shape {r['shape_ratio']:6.3f}"
                   f"   (EEF {r['eef_size_m'] * 1000:6.1f} mm, hand {r['hand_size_m'] * 1000:5.1f}"
                   " mm)")
     print("  paper values: not available in this environment (the article's tables could "
@@ -188,21 +190,21 @@ def _run_counting_clutches(prof, seed: int, duration_s: float | None = None, eac
 
 
 def _pick_place(args: tuple) -> dict:
-    ea, el, seed, frame = args
+    el, ea, seed, frame = args
     from console.profiles import load_profile
 
     prof = load_profile(str(ROOT / "profiles" / "demo-imu.toml"),
                         overrides=[f"mapper.eps_a={ea}", f"mapper.eps_l={el}",
                                    f"mapper.twist_frame=\"{frame}\""])
     r, clutches = _run_counting_clutches(prof, seed)
-    return {"eps_a": ea, "eps_l": el, "seed": seed, "success": bool(r["success"]),
+    return {"eps_l": el, "eps_a": ea, "seed": seed, "success": bool(r["success"]),
             "touch": int(r["touch_violations"]), "out": bool(r["boundary_violation"]),
             "time_s": r["total_time_s"], "force_stops": int(r["force_stops"]),
             "max_force_n": float(r["max_force_n"]), "clutches": clutches,
             "latched": r["latched"]}
 
 
-def reach_and_hold(eps_a: float, eps_l: float, seed: int = 0, frame: str = "hand_point",
+def reach_and_hold(eps_l: float, eps_a: float, seed: int = 0, frame: str = "eq15",
                    target=(0.4, -0.3, 0.3), hold_s: float = 6.0) -> dict:
     """Table 6's trade-off in its two halves, through the real chain (``imu-sim`` -> ``cwr``
     -> governor -> ``point`` backend, 10 ms period).
@@ -240,35 +242,35 @@ def reach_and_hold(eps_a: float, eps_l: float, seed: int = 0, frame: str = "hand
     scatter = float(np.sqrt(((held - held.mean(axis=0)) ** 2).sum(axis=1).mean())) \
         if len(held) else float("nan")
     arrived = seen["arrived"]
-    return {"eps_a": eps_a, "eps_l": eps_l, "seed": seed, "clutches": clutches,
+    return {"eps_l": eps_l, "eps_a": eps_a, "seed": seed, "clutches": clutches,
             "time_s": None if arrived is None else arrived - seen["engaged"],
             "scatter_m": scatter, "latched": r["latched"]}
 
 
-def table6(seeds: int = 20, workers: int = 2, ratios=TABLE6, frame: str = "hand_point"
+def table6(seeds: int = 20, workers: int = 2, ratios=TABLE6, frame: str = "eq15"
            ) -> list[dict]:
     """Table 6 (simulated): pick-place over ratios x seeds; prints the paper's layout."""
     import multiprocessing as mp
 
-    jobs = [(ea, el, s, frame) for ea, el in ratios for s in range(seeds)]
+    jobs = [(el, ea, s, frame) for el, ea in ratios for s in range(seeds)]
     rows = []
     with mp.get_context("spawn").Pool(workers) as pool:
         for r in pool.imap_unordered(_pick_place, jobs):
             rows.append(r)
-            print(f"    {r['eps_a']:g}:{r['eps_l']:g} seed {r['seed']:2d}  success "
+            print(f"    {r['eps_l']:g}:{r['eps_a']:g} seed {r['seed']:2d}  success "
                   f"{r['success']!s:5}  touch {r['touch']}  out {r['out']!s:5}  time "
                   f"{r['time_s']}  F_max {r['max_force_n']:.0f} N  stops {r['force_stops']}"
                   f"  clutches {r['clutches']}  {r['latched'] or ''}", flush=True)
-    print(f"Table 6 (simulated operators, {seeds} seeds each; eps_a:eps_l; twist_frame "
+    print(f"Table 6 (simulated operators, {seeds} seeds each; ε_l:ε_a; twist_frame "
           f"{frame})")
     print("  ratio   success  touch/trial  out/trial  time_s (mean of successes)  "
           "F_max mean  stops/trial  clutches/trial")
     summary = []
-    for ea, el in ratios:
-        mine = [r for r in rows if (r["eps_a"], r["eps_l"]) == (ea, el)]
+    for el, ea in ratios:
+        mine = [r for r in rows if (r["eps_l"], r["eps_a"]) == (el, ea)]
         ok = [r for r in mine if r["success"]]
         t = float(np.mean([r["time_s"] for r in ok])) if ok else float("nan")
-        row = {"ratio": f"{ea}:{el}", "success": len(ok) / len(mine),
+        row = {"ratio": f"{el}:{ea}", "success": len(ok) / len(mine),
                "force_stops": float(np.mean([r["force_stops"] for r in mine])),
                "max_force_n": float(np.mean([r["max_force_n"] for r in mine])),
                "touch": float(np.mean([r["touch"] for r in mine])),
@@ -286,14 +288,14 @@ def table6(seeds: int = 20, workers: int = 2, ratios=TABLE6, frame: str = "hand_
 
 if __name__ == "__main__":
     if len(sys.argv) > 1 and sys.argv[1] == "tables":   # `tables [hand_point|spatial]`
-        tables(twist_frame=sys.argv[2] if len(sys.argv) > 2 else "hand_point")
+        tables(twist_frame=sys.argv[2] if len(sys.argv) > 2 else "eq15")
         sys.exit(0)
     if len(sys.argv) > 1 and sys.argv[1] == "table6":   # `table6 SEEDS [hand_point|spatial]`
         table6(int(sys.argv[2]) if len(sys.argv) > 2 else 20,
-               frame=sys.argv[3] if len(sys.argv) > 3 else "hand_point")
+               frame=sys.argv[3] if len(sys.argv) > 3 else "eq15")
         sys.exit(0)
-    if len(sys.argv) > 1 and sys.argv[1] == "success":   # e.g. `success 5 4 20`
-        ea, el, n = float(sys.argv[2]), float(sys.argv[3]), int(sys.argv[4])
-        rows = table6(n, ratios=[(ea, el)])
+    if len(sys.argv) > 1 and sys.argv[1] == "success":   # e.g. `success 5 4 20` (ε_l ε_a)
+        el, ea, n = float(sys.argv[2]), float(sys.argv[3]), int(sys.argv[4])
+        rows = table6(n, ratios=[(el, ea)])
         sys.exit(0 if rows[0]["success"] >= 0.9 else 1)
     sys.exit(main(int(sys.argv[1]) if len(sys.argv) > 1 else 5000))

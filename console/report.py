@@ -185,7 +185,8 @@ def _trial_row(p: dict) -> dict[str, Any]:
     r: dict = p["result"] if isinstance(p.get("result"), dict) else p
     phases: dict = r["phases"] if isinstance(r.get("phases"), dict) else {}
     return {
-        "scale": str(p.get("scale", "")), "trial": p.get("trial"),
+        "scale": str(p.get("scale", "")), "scale_notation": str(p.get("scale_notation", "")),
+        "trial": p.get("trial"),
         "task": r.get("task", ""), "success": r.get("success"),
         "touch_violations": r.get("touch_violations"),
         "boundary_violation": r.get("boundary_violation"),
@@ -273,11 +274,20 @@ def _text(files: list[dict], rows: list[dict], fields: dict[str, tuple] | None =
                 out.append("  rejected samples (INVALID_INPUT): " + ", ".join(
                     f"{role} {n}" for role, n in rej.items()) +
                     f" in {st['invalid_episodes']} episode{'s' * (st['invalid_episodes'] != 1)}")
+        for t in f["trials"]:
+            if ":" in t["scale"] and not t["scale_notation"]:
+                out.append(f"  ! deprecated: {f['file']}: /trial/result field scale "
+                           f"{t['scale']!r} (trial {t['trial']}) has no scale_notation; it was "
+                           "recorded before ratios named their order and may list the pair "
+                           "in another order (replay it to relabel)")
         if not f["trials"] and f["status"] != "unreadable":
             out.append("  no trial result recorded (the trial did not finish in this file)")
     if rows:
         out.append("")
-        out.append("ratio   trial  touch  boundary  time      success  file")
+        notations = {r["scale_notation"] for r in rows}
+        head = f"ratio ({notations.pop()})" if len(notations) == 1 and "" not in notations \
+            else "ratio"
+        out.append(f"{head:<7} trial  touch  boundary  time      success  file")
         for r in rows:
             boundary = {True: "Out", False: "In"}.get(r["boundary_violation"], "-")
             touch = "-" if r["touch_violations"] is None else str(r["touch_violations"])

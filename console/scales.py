@@ -79,3 +79,13 @@ def specs_problem(specs: Any) -> str:
         if s.ratio_with and s.ratio_with not in names:
             return f"scale {s.name}: ratio_with {s.ratio_with!r} is not declared"
     return ""
+
+
+def ratio_notation(specs: Any) -> str:
+    """The first declared ratio as ``"label:label"`` (e.g. ``"ε_l:ε_a"``), "" for none:
+    what the numbers of a ``scale_label()`` such as ``"5:4"`` mean, in order."""
+    names = {s.name: s for s in specs}
+    for s in specs:
+        if s.ratio_with in names:
+            return f"{s.label}:{names[s.ratio_with].label}"
+    return ""

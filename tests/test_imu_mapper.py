@@ -47,22 +47,44 @@ def test_spatial_twist_reaches_the_tcp_as_v_plus_w_cross_p(teleop_user_dir):
     cmd = m.map(_imu(), Mode.COARSE, state, 0.002)
     v_s = skeleton.spatial_twist(THETA, THETA_DOT)
     g = m.opts["gain"]
-    w = g * 5.0 * v_s[:3]
-    v = g * 4.0 * v_s[3:] + np.cross(w, state.position)
+    w = g * 4.0 * v_s[:3]   # the default 5:4 is eps_l = 5, eps_a = 4 (linear first)
+    v = g * 5.0 * v_s[3:] + np.cross(w, state.position)
     np.testing.assert_allclose(cmd.twist, np.r_[w, v], atol=1e-12)
     assert cmd.reanchor   # first tick in a new mode re-anchors
     assert not m.map(_imu(), Mode.COARSE, state, 0.002).reanchor
 
 
-def test_hand_point_frame_moves_the_tcp_like_the_model_hand(teleop_user_dir):
+def test_eq15_default_moves_the_tcp_as_the_rescaled_twist_moves_the_hand(teleop_user_dir):
+    """Eq. 15 as written: V' = diag(eps_a I, eps_l I) V_s, and the TCP moves as V' moves
+    the model hand point q (the paper's lever), so eps_a changes the translation."""
     m = _stored_mapper(teleop_user_dir, body.NOMINAL_MOUNT)
-    assert m.opts["twist_frame"] == "hand_point"   # the default (CHANGELOG.md, Decided)
+    assert m.opts["twist_frame"] == "eq15"
+    v_s = skeleton.spatial_twist(THETA, THETA_DOT)
+    q = skeleton.fk(THETA)[:3, 3]
+    g = m.opts["gain"]
+    for el, ea in ((5.0, 4.0), (5.0, 2.0)):
+        m.set_scale("eps_l", el)
+        m.set_scale("eps_a", ea)
+        cmd = m.map(_imu(), Mode.COARSE, _state(), 0.002)
+        v_rescaled = skeleton.cwr(v_s, ea, el)     # eq. 15
+        np.testing.assert_allclose(cmd.twist[:3], g * v_rescaled[:3], atol=1e-12)
+        np.testing.assert_allclose(cmd.twist[3:], g * (v_rescaled[3:] + np.cross(
+            v_rescaled[:3], q)), atol=1e-12)
+    translation = {}
+    for ea in (4.0, 2.0):   # eps_a alone changes where the TCP goes
+        m.set_scale("eps_a", ea)
+        translation[ea] = m.map(_imu(), Mode.COARSE, _state(), 0.002).twist[3:]
+    assert np.linalg.norm(translation[4.0] - translation[2.0]) > 1e-3
+
+
+def test_hand_point_frame_moves_the_tcp_like_the_model_hand(teleop_user_dir):
+    m = _stored_mapper(teleop_user_dir, body.NOMINAL_MOUNT, twist_frame="hand_point")
     cmd = m.map(_imu(), Mode.COARSE, _state(), 0.002)
     v_s = skeleton.spatial_twist(THETA, THETA_DOT)
     q = skeleton.fk(THETA)[:3, 3]
     g = m.opts["gain"]
-    np.testing.assert_allclose(cmd.twist[:3], g * 5.0 * v_s[:3], atol=1e-12)
-    np.testing.assert_allclose(cmd.twist[3:], g * 4.0 * skeleton.point_velocity(v_s, q),
+    np.testing.assert_allclose(cmd.twist[:3], g * 4.0 * v_s[:3], atol=1e-12)
+    np.testing.assert_allclose(cmd.twist[3:], g * 5.0 * skeleton.point_velocity(v_s, q),
                                atol=1e-12)
 
 
@@ -76,10 +98,12 @@ def test_modes_presets_and_scales(teleop_user_dir):
     m = _stored_mapper(teleop_user_dir, body.NOMINAL_MOUNT)
     st = _state()
     coarse = m.map(_imu(), Mode.COARSE, st, 0.002).twist
-    assert m.scales() == {"eps_a": 5.0, "eps_l": 4.0} and m.scale_label() == "5:4"
+    # linear first, as the paper's tables write a pair: 5:4 is eps_l = 5, eps_a = 4
+    assert m.scales() == {"eps_l": 5.0, "eps_a": 4.0} and m.scale_label() == "5:4"
+    assert list(m.scales()) == ["eps_l", "eps_a"]
     fine = m.map(_imu(), Mode.FINE, st, 0.002)
-    assert fine.reanchor and m.scales() == {"eps_a": 2.0, "eps_l": 1.0}
-    np.testing.assert_allclose(fine.twist[:3], coarse[:3] * 2.0 / 5.0, atol=1e-12)
+    assert fine.reanchor and m.scales() == {"eps_l": 1.0, "eps_a": 2.0}
+    np.testing.assert_allclose(fine.twist[:3], coarse[:3] * 2.0 / 4.0, atol=1e-12)
     assert m.scale_label() == "5:4"   # the trial's ratio is the COARSE preset
     single = m.map(_imu(), Mode.SINGLE_AXIS, st, 0.002).twist
     assert np.count_nonzero(single) == 1 and np.count_nonzero(single[:3]) == 0
@@ -89,9 +113,11 @@ def test_modes_presets_and_scales(teleop_user_dir):
     for mode in (Mode.STANDBY, Mode.CLUTCH, Mode.REPRODUCTION):
         held = m.map(_imu(), mode, st, 0.002)
         np.testing.assert_array_equal(held.twist, 0.0)
-    m.set_scale("eps_l", 3.0)
+    m.set_scale("eps_a", 3.0)
     assert m.scale_label() == "5:3"
-    with pytest.raises(ValueError, match="scales: eps_a, eps_l, fine_eps_a, fine_eps_l"):
+    m.set_scale("eps_l", 6.0)
+    assert m.scale_label() == "6:3"
+    with pytest.raises(ValueError, match="scales: eps_l, eps_a, fine_eps_l, fine_eps_a"):
         m.set_scale("s", 1.0)
     with pytest.raises(ValueError, match="outside"):
         m.set_scale("eps_a", float("nan"))
@@ -129,8 +155,8 @@ def test_stream_prelude_calibrates_and_then_drives(teleop_user_dir):
     assert m.calibration is not None and m.calibration_source == "stream", m.status
     v_s = skeleton.spatial_twist(THETA, THETA_DOT)
     g = m.opts["gain"]
-    w = g * 5.0 * v_s[:3]
-    expected = np.r_[w, g * 4.0 * v_s[3:] + np.cross(w, st.position)]
+    w = g * 4.0 * v_s[:3]
+    expected = np.r_[w, g * 5.0 * v_s[3:] + np.cross(w, st.position)]
     assert np.linalg.norm(cmd.twist - expected) < 0.03 * np.linalg.norm(expected)
 
 

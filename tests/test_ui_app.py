@@ -267,7 +267,8 @@ async def test_bindings_clutch_keyboard_and_unbound_keys_drive():
         await until(pilot, lambda: not app.last.keyboard, 1.0, "keyboard off")
         # scale keys: the passthrough mapper has no eps_a / eps_l / s, so they are hidden
         footer = screen_text(app).splitlines()[-1]
-        assert "clutch" in footer and "eps_a" not in footer and "-= s" not in footer
+        assert "clutch" in footer and "ε_a" not in footer and "eps_a" not in footer \
+            and "-= s" not in footer
         sent = []
         orig = app.handle.send
         app.handle.send = lambda cmd: (sent.append(cmd), orig(cmd))

@@ -121,9 +121,12 @@ def test_gesture_text_rejected_and_debounce():
 
 def test_scales_write_the_order_out():
     cwr = tuple(_specs("cwr").values())
-    text = views.render_scales(views.ScalesView((("eps_a", 5.0), ("eps_l", 3.0)), cwr)).plain
-    assert "eps_a : eps_l = 5 : 3" in text and "(angular : linear)" in text
-    assert "[ ] eps_a" in text and "{ } eps_l" in text
+    # the paper's order, linear first (eps_l = 5, eps_a = 3 is "5:3"), whatever order the
+    # values come in
+    for scales in ((("eps_l", 5.0), ("eps_a", 3.0)), (("eps_a", 3.0), ("eps_l", 5.0))):
+        text = views.render_scales(views.ScalesView(scales, cwr)).plain
+        assert "ε_l : ε_a = 5 : 3" in text and "(linear : angular)" in text, text
+        assert "[ ] ε_a" in text and "{ } ε_l" in text
     s = (_specs("incremental")["s"],)
     assert "s = 0.05" in views.render_scales(views.ScalesView((("s", 0.05),), s)).plain
     assert "- = s" in views.render_scales(views.ScalesView((("s", 0.05),), s)).plain

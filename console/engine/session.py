@@ -52,6 +52,7 @@ from console.plugins import Registry
 from console.plugins import registry as load_registry
 from console.profiles import Profile, user_dir
 from console.safety import Governor
+from console.scales import ratio_notation
 from console.types import (
     Command,
     DeadlineMiss,
@@ -321,8 +322,10 @@ class Session(Guarded, Outputs, Loop):
             self._log_event("trial_stop", {"trial": self.trial,
                                            "rejected_samples": dict(self.validity.rejected)})
             if self.recorder is not None:
+                notation = ratio_notation(type(self.mapper).scale_specs)
                 self.recorder.log("/trial/result", self.now_ns,
                                   {"trial": self.trial, "scale": scale,
+                                   **({"scale_notation": notation} if notation else {}),
                                    **result.to_dict()})
         return result
 

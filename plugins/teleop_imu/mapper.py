@@ -10,21 +10,23 @@ Input: samples of kind ``"imu"`` (see ``teleop_imu.sources``) with values
 
 Chain per tick (DESIGN.md §8): floating frame and segment rates (``frames.imu_twist``),
 ``V_s = [ω_fa, (ω_arm − ω_fa) × p_e]`` (singularity-free, equal to ``J_s θ̇``), then the
-component-wise rescaling with a base gain ``g``:
-``V' = g · diag(eps_a I3, eps_l I3) V_s``. ``g`` (option ``gain``) turns the unit skeleton's
-length unit into robot metres (m per unit) and is applied to both parts so the ratio
-``eps_a:eps_l`` keeps the paper's meaning; with ``g = 0.06`` the paper's scale 5 moves
-the EEF about as far as a typical hand moves.
+component-wise rescaling of eq. 15, ``V' = diag(ε_a I3, ε_l I3) V_s``, and one unit
+conversion ``g`` (option ``gain``, default ``SKELETON_UNIT_M``): the unit skeleton's length
+unit in robot metres, applied to both parts so it changes no ratio. Pairs are written
+**ε_l : ε_a**, linear first, as the paper's tables print them (``5:4`` is ε_l = 5, ε_a = 4).
 
-``twist_frame`` (CHANGELOG.md, Decided):
-- ``"hand_point"`` (default): the TCP moves at ``g eps_l q̇`` with ``q̇ = v_s + ω_s × q``
-  the model hand point's velocity (eq. 14), and turns at ``g eps_a ω_s``: eps_l alone sets
-  the TCP's linear velocity and eps_a alone its angular velocity.
-- ``"spatial"``: ``V'`` is a spatial twist about B's origin (B takes the place of ``FBf``);
-  the TCP at ``p`` in B gets ``[ω', v' + ω' × p]``, so eps_a also scales the TCP's
-  translation (through the robot's own lever ``p``). Kept for comparison.
+``twist_frame``:
+- ``"eq15"`` (default, eq. 15 as written): ``V'`` is the robot's commanded spatial twist,
+  B taking the place of ``FBf`` with the TCP where the model hand is, so the TCP moves as
+  the rescaled twist moves the hand point ``q``: ``v = g (ε_l v_s + ε_a ω_s × q)``, turning
+  at ``g ε_a ω_s``. ε_a changes translation through the twist's moment about the paper's
+  lever ``q`` (the skeleton's shoulder-to-hand), as Table 5 shows.
+- ``"spatial"``: departs from eq. 15 in the lever: ``V'`` is a twist about B's origin, so
+  the TCP at ``p`` gets ``v' + ω' × p``, the robot's base-to-TCP lever, not the hand's.
+- ``"hand_point"``: departs from eq. 15 in not rescaling the moment: the TCP moves at
+  ``g ε_l q̇`` (``q̇ = v_s + ω_s × q``, eq. 14), so ε_a never changes translation.
 
-Modes: COARSE uses ``(eps_a, eps_l)``, FINE and SINGLE_AXIS ``(fine_eps_a, fine_eps_l)``;
+Modes: COARSE uses ``(eps_l, eps_a)``, FINE and SINGLE_AXIS ``(fine_eps_l, fine_eps_a)``;
 SINGLE_AXIS keeps only the dominant linear component and no rotation; ROTATION keeps
 only the rotation; STANDBY, CLUTCH and REPRODUCTION hold. Every mode change and
 ``reset`` re-anchors (``Command.reanchor``): the twist is a rate, so nothing jumps, and
@@ -58,9 +60,16 @@ from console import (
 from teleop_imu import body, calibration, frames, skeleton
 
 MOVING = frozenset({Mode.COARSE, Mode.FINE, Mode.SINGLE_AXIS, Mode.ROTATION})
-SCALE_NAMES = ("eps_a", "eps_l", "fine_eps_a", "fine_eps_l")
-TWIST_FRAMES = ("hand_point", "spatial")
+SCALE_NAMES = ("eps_l", "eps_a", "fine_eps_l", "fine_eps_a")
+TWIST_FRAMES = ("eq15", "spatial", "hand_point")
 """Values of the ``twist_frame`` option, the default first."""
+SKELETON_UNIT_M = 0.06
+"""Metres of robot motion per unit of the unit skeleton (m): not in the paper, whose
+skeleton has no metric unit. One unit is one of the operator's segments (≈0.3 m: upper arm
+0.186 H, forearm 0.146 H, Winter 2009, H ≈ 1.75 m); 0.3 m / 5 makes a scale of 5 move the
+TCP as far as the hand moves, the paper's Table 4 normalisation (size ratio 0.99 at 5:5).
+With 1 m per unit a 0.16 m hand circle at 5:5 would be a 2.7 m TCP circle, beyond the
+UR5e's 0.85 m reach (docs/decisions.md)."""
 CALIBRATION_ATTACHMENT = "imu-calibration.json"
 """The recording's attachment holding the stored calibration a session ran with."""
 
@@ -86,29 +95,32 @@ def check_imu_values(values: Mapping[str, np.ndarray]) -> str:
 
 
 EPS_KEYS = dict(step=1.0, min=1.0, max=10.0)
-"""``eps_a`` / ``eps_l`` keys step by 1 within [1, 10] (the paper's ratios are integers)."""
+"""``eps_l`` / ``eps_a`` keys step by 1 within [1, 10] (the paper's ratios are integers)."""
 
 
 class CwrMapper(Mapper):
     """Component-wise rescaling of the hand's spatial twist (IMU-CWR)."""
 
     name = "cwr"
-    description = "IMU-CWR: floating-frame spatial twist of a unit skeleton, rescaled eps_a:eps_l"
+    description = "IMU-CWR: floating-frame twist of a unit skeleton, rescaled ε_l:ε_a (eq. 15)"
     scale_specs = (
-        ScaleSpec("eps_a", "eps_a", "angular", key_down="left_square_bracket",
-                  key_up="right_square_bracket", ratio_with="eps_l", **EPS_KEYS),
-        ScaleSpec("eps_l", "eps_l", "linear", key_down="left_curly_bracket",
-                  key_up="right_curly_bracket", **EPS_KEYS),
+        ScaleSpec("eps_l", "ε_l", "linear", key_down="left_curly_bracket",
+                  key_up="right_curly_bracket", ratio_with="eps_a", **EPS_KEYS),
+        ScaleSpec("eps_a", "ε_a", "angular", key_down="left_square_bracket",
+                  key_up="right_square_bracket", **EPS_KEYS),
     )
     options = (
-        Option("eps_a", "float", 5.0, "angular scale, COARSE preset (1)", min=0.0, max=20.0),
-        Option("eps_l", "float", 4.0, "linear scale, COARSE preset (1)", min=0.0, max=20.0),
-        Option("fine_eps_a", "float", 2.0, "angular scale, FINE preset (1)", min=0.0, max=20.0),
-        Option("fine_eps_l", "float", 1.0, "linear scale, FINE preset (1)", min=0.0, max=20.0),
+        Option("eps_l", "float", 5.0, "linear scale ε_l, COARSE preset (1)", min=0.0, max=20.0),
+        Option("eps_a", "float", 4.0, "angular scale ε_a, COARSE preset (1)", min=0.0,
+               max=20.0),
+        Option("fine_eps_l", "float", 1.0, "linear scale ε_l, FINE preset (1)", min=0.0,
+               max=20.0),
+        Option("fine_eps_a", "float", 2.0, "angular scale ε_a, FINE preset (1)", min=0.0,
+               max=20.0),
         Option("twist_frame", "str", TWIST_FRAMES[0], "how V' drives the TCP",
                choices=TWIST_FRAMES),
-        Option("gain", "float", 0.06, "base gain g on V' (m per skeleton unit)", min=1e-4,
-               max=10.0),
+        Option("gain", "float", SKELETON_UNIT_M, "robot metres per skeleton unit (m)",
+               min=1e-4, max=10.0),
         Option("calibration", "str", "auto", "stand-stoop source",
                choices=("auto", "stream", "stored")),
     )
@@ -133,10 +145,10 @@ class CwrMapper(Mapper):
     # ------------------------------------------------------------------ scales
 
     def scales(self) -> dict[str, float]:
-        """The active (eps_a, eps_l) pair: the FINE preset in FINE / SINGLE_AXIS."""
+        """The active pair, ε_l then ε_a: the FINE preset in FINE / SINGLE_AXIS."""
         if self._mode in (Mode.FINE, Mode.SINGLE_AXIS):
-            return {"eps_a": self.opts["fine_eps_a"], "eps_l": self.opts["fine_eps_l"]}
-        return {"eps_a": self.opts["eps_a"], "eps_l": self.opts["eps_l"]}
+            return {"eps_l": self.opts["fine_eps_l"], "eps_a": self.opts["fine_eps_a"]}
+        return {"eps_l": self.opts["eps_l"], "eps_a": self.opts["eps_a"]}
 
     def set_scale(self, name: str, value: float) -> None:
         if name not in SCALE_NAMES:
@@ -146,8 +158,8 @@ class CwrMapper(Mapper):
         self.opts[name] = float(value)
 
     def scale_label(self) -> str:
-        """The trial's ratio as the paper writes it, ``eps_a:eps_l`` (COARSE preset)."""
-        return f"{self.opts['eps_a']:g}:{self.opts['eps_l']:g}"
+        """The trial's ratio as the paper writes it, ``ε_l:ε_a`` (COARSE preset)."""
+        return f"{self.opts['eps_l']:g}:{self.opts['eps_a']:g}"
 
     # ------------------------------------------------------------------ anchoring
 
@@ -265,7 +277,7 @@ class CwrMapper(Mapper):
                     if self.calibration is not None:
                         gyro = gyro - self.calibration.gyro_bias
                         self._last_twist = frames.imu_twist(quat, gyro, self.calibration.mount)
-                        if self.opts["twist_frame"] == "hand_point":
+                        if self.opts["twist_frame"] != "spatial":
                             _, _, r_f, _ = frames.segment_states(quat, gyro,
                                                                  self.calibration.mount)
                             self._last_hand = frames.hand_position(r_f[1], r_f[2])
@@ -280,8 +292,10 @@ class CwrMapper(Mapper):
             px, py, pz = np.asarray(state.position, dtype=float).tolist()
             wx, wy, wz = w.tolist()
             v = el * v_s[3:] + np.array([wy * pz - wz * py, wz * px - wx * pz, wx * py - wy * px])
-        else:
+        elif self.opts["twist_frame"] == "hand_point":
             v = el * skeleton.point_velocity(v_s, self._last_hand)
+        else:
+            v = el * v_s[3:] + np.cross(w, self._last_hand)
         if mode is Mode.SINGLE_AXIS:
             k = int(np.argmax(np.abs(v)))
             v = np.where(np.arange(3) == k, v, 0.0)

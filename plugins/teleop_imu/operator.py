@@ -45,7 +45,7 @@ def command_jacobian(theta: np.ndarray, a: float, l: float, frame: str,
         c[3:] = l * jv - a * (skew(p_tcp) @ jw)
     else:
         q = skeleton.fk(theta)[:3, 3]
-        c[3:] = l * (jv - skew(q) @ jw)
+        c[3:] = l * (jv - skew(q) @ jw) if frame == "hand_point" else l * jv - a * (skew(q) @ jw)
     return c
 
 

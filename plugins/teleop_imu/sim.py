@@ -202,8 +202,8 @@ class SimOperator:
         mapper = self.profile.get("mapper", {})
         g = float(mapper.get("gain", 0.06))
         frame = str(mapper.get("twist_frame", TWIST_FRAMES[0]))
-        ea = float(view.scales.get("eps_a", mapper.get("eps_a", 5.0)))
-        el = float(view.scales.get("eps_l", mapper.get("eps_l", 4.0)))
+        ea = float(view.scales.get("eps_a", mapper.get("eps_a", 4.0)))
+        el = float(view.scales.get("eps_l", mapper.get("eps_l", 5.0)))
         b = self.person.scale_belief
         return g * ea * b, g * el * b, frame
 
