@@ -148,3 +148,48 @@ def test_parameter_invariance_across_arm_lengths():
     scale = np.abs(twists[0]).max()
     for other in twists[1:]:
         assert np.abs(other - twists[0]).max() < 0.04 * scale
+
+
+def test_parameter_invariance_through_the_mapper_with_the_lengths_in_the_readings(
+        teleop_user_dir):
+    """Three wearers (segment lengths 0.26/0.30 … 0.36/0.40 m) make the same joint motion;
+    each stream carries what a sim source sends, the stand–stoop prelude and the ``truth``
+    hand position of *that* wearer (their lengths), through the whole ``cwr`` mapper (eq.
+    15, the TCP's lever the model hand): the commanded TCP twists are the same, while the
+    wearers' true hand paths differ by their lengths. Mutation tried: the mapper taking
+    its eq. 15 lever from ``truth`` (÷ 0.3 m) instead of the unit skeleton fails here."""
+    from teleop_imu.mapper import CwrMapper
+
+    from console import Mode, PluginContext, Sample
+    from console.testing import dummy_state
+
+    theta, theta_dot = _motion(50, seed=2)
+    commands, paths = [], []
+    mount = body.perturbed_mount(np.random.default_rng(10), 15.0)
+    psi = 0.7
+    for l1, l2 in [(0.26, 0.30), (0.31, 0.35), (0.36, 0.40)]:
+        m = CwrMapper({"calibration": "stream"},
+                      PluginContext(role="mapper", user_dir=teleop_user_dir))
+        state = dummy_state()
+        m.reset(state)
+        rec = body.stand_stoop(mount, psi)
+        for key, phase in (("stand", 1.0), ("stoop", 2.0)):
+            for q, g in zip(rec[f"{key}_quat"], rec[f"{key}_gyro"], strict=True):
+                m.map({"arm": Sample(0, "arm", "imu", {"quat": q, "gyro": g, "calib": np.array(
+                    [phase])})}, Mode.COARSE, state, 0.01)
+        cmd, path = [], []
+        for k, (th, td) in enumerate(zip(theta, theta_dot, strict=True)):
+            q, g = body.imu_readings(th, td, psi, 0.0, mount)
+            truth = body.hand_point(th, psi, l1, l2, np.array([0.0, 0.0, 1.4]))
+            s = Sample(k, "arm", "imu", {"quat": q, "gyro": g, "calib": np.array([0.0]),
+                                         "truth": truth})
+            cmd.append(m.map({"arm": s}, Mode.COARSE, state, 0.01).twist)
+            path.append(truth)
+        assert m.calibration_source == "stream", m.status
+        commands.append(np.array(cmd))
+        paths.append(np.array(path))
+    scale = np.abs(commands[0]).max()
+    assert scale > 0.01
+    for other, path in zip(commands[1:], paths[1:], strict=True):
+        np.testing.assert_allclose(other, commands[0], atol=1e-9 * scale)
+        assert np.abs(path - paths[0]).max() > 0.03   # the lengths did reach the readings

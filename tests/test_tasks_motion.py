@@ -89,20 +89,36 @@ def test_heading_metrics_see_a_rotated_cross():
     assert res.metrics["orthogonality_deg"] == pytest.approx(0.0, abs=0.1)
 
 
-def test_circle_task_scores_an_ellipse_as_such():
-    task = CircleTask(None, PluginContext(role="task", period_s=0.002))
+def _draw(a: float, b: float, **opts):
+    """A CircleTask (``opts``) fed one turn (+0.2 rad) of the ellipse with semi-axes ``a``
+    (along u, through the start point's direction) and ``b`` (v) about the shown centre."""
+    task = CircleTask(opts, PluginContext(role="task", period_s=0.002))
     task.reset(np.random.default_rng(0))
-    c, r = task.center, task.opts["radius"]
+    c = task.center
     t = 0
     task.update(_state(c + [0.0, 0.0, 0.05], t), SafetyStatus(), [])  # away: first motion
     for th in np.linspace(0, 2 * np.pi + 0.2, 3000):
         t += 2_000_000
-        task.update(_state(c + [r * math.cos(th), 0.5 * r * math.sin(th), 0.0], t),
+        task.update(_state(c + [a * math.cos(th), b * math.sin(th), 0.0], t),
                     SafetyStatus(), [])
-    res = task.result()
-    assert res.success is True
+    return task, task.result()
+
+
+def test_circle_task_scores_an_ellipse_as_such_and_fails_it():
+    """An ellipse (shape 2) and a circle of half the size, each drawn all the way round,
+    fail; the shown circle succeeds. Before, any full turn succeeded."""
+    r = 0.06   # the task's default radius
+    task, res = _draw(r, 0.5 * r)
+    assert task.opts["radius"] == r
+    assert task.done and res.success is False
     assert res.metrics["shape"] == pytest.approx(2.0, rel=0.01)
     assert res.metrics["size_ratio"] == pytest.approx(math.sqrt(2 * r * r) / (2 * r), rel=0.01)
+    task, res = _draw(0.5 * r, 0.5 * r, start_tolerance=0.05)
+    assert task.done and res.success is False
+    assert res.metrics["size_ratio"] == pytest.approx(0.5, rel=0.02)
+    task, res = _draw(r, r)
+    assert task.done and res.success is True
+    assert res.metrics["shape"] == pytest.approx(1.0, abs=0.01)
 
 
 def test_oracle_inserts_the_peg(profile):

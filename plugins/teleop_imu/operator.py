@@ -1,23 +1,28 @@
 """The simulated IMU-CWR operator's decisions (pure NumPy; ``sim.SimOperator`` runs them).
 
-A person with a real-length right arm who has learned the scheme: to move the EEF at
-``u = [ω, v]`` they pick joint rates θ̇ through their internal model of the map
-``u = C(θ) θ̇`` (the scheme's own: the unit skeleton, the floating frame, ``g``, the
-displayed ``eps_a``, ``eps_l`` and the twist frame), by damped, weighted least squares
+A person with a real-length right arm who knows nothing of the scheme's internals (not
+its gain, frame, skeleton or scales): they know their own body (proprioception) and what
+they see. Their model of the robot is the simplest one a person forms, "the TCP moves
+``k_l`` times as my hand moves and the tool turns ``k_a`` times as my forearm turns"::
+
+    C(θ) = [[k_a J_ω], [k_l (J_v − [q]× J_ω)]]      (J, q of their real arm, m)
+
+with the two gains learnt from what they see (``GainLearner``: the seen EEF's motion
+against their own hand's over the same, delayed, interval), as in visuomotor adaptation
+to a new gain (Krakauer et al. 1999, J Neurosci 19:6479; Cunningham 1989, J Exp Psychol
+HPP 15:493: a visuomotor gain is relearnt within tens of movements). To move the EEF at
+``u = [ω, v]`` they pick joint rates through that model by damped, weighted least squares
 with a pull toward a comfortable posture::
 
     θ̇ = (Cᵀ W² C + λ I)⁻¹ (Cᵀ W² u + λ k_c (θ_ready − θ))
 
-with ``C = [[a J_ω], [l J_v − a [p]× J_ω]]`` for ``"spatial"`` (p = the TCP in B) and
-``C = [[a J_ω], [l (J_v − [q]× J_ω)]]`` for ``"hand_point"`` (q = the model hand point),
-``a = g eps_a``, ``l = g eps_l``, ``J = J_s(θ)`` of the unit skeleton.
-The arm's speed is bounded in joint space (a person's comfortable speed) and the hand's
+What the model leaves out (eq. 15's moment ``ε_a ω × q`` also translates the TCP; the
+skeleton has unit segments) the person corrects by looking, with their visual delay. The
+arm's speed is bounded in joint space (a person's comfortable speed) and the hand's
 workspace is bounded (``leaving_reach``: beyond it the person clutches and re-centres),
 so a larger linear scale moves the EEF faster and farther per re-centring for the same
 arm motion, and amplifies the same tremor, drift, motor noise and button twitch: the
-speed/accuracy trade-off is not scripted. With ``"hand_point"`` eps_l alone scales the
-TCP's translation; with ``"spatial"`` much of it comes from ``a [p]× J_ω``, the tool's
-rotation about B's origin (CHANGELOG.md, Decided).
+speed/accuracy trade-off is not scripted.
 """
 
 from __future__ import annotations
@@ -34,19 +39,37 @@ COMFORT_HI = np.array([1.3, 0.8, 0.6, -0.15, 1.4])
 """A person's comfortable joint ranges (rad); near them they clutch and re-centre."""
 
 
-def command_jacobian(theta: np.ndarray, a: float, l: float, frame: str,
-                     p_tcp: np.ndarray) -> np.ndarray:
-    """The scheme's map ``u = C(θ) θ̇`` from joint rates to the TCP twist in B, (6, 5)."""
-    j = skeleton.space_jacobian(theta)
-    jw, jv = j[:3], j[3:]
+def body_jacobian(theta: np.ndarray, k_a: float, k_l: float, l1: float, l2: float
+                  ) -> np.ndarray:
+    """The person's belief of the map ``u = C(θ) θ̇`` (TCP twist in B from their joint
+    rates, rad/s): the tool turns ``k_a`` times as their forearm, the TCP moves ``k_l``
+    times as their real hand (segments ``l1``, ``l2``, m), (6, 5)."""
+    j = skeleton.space_jacobian(theta, l1, l2)
+    q = skeleton.fk(theta, l1, l2)[:3, 3]
     c = np.empty((6, 5))
-    c[:3] = a * jw
-    if frame == "spatial":
-        c[3:] = l * jv - a * (skew(p_tcp) @ jw)
-    else:
-        q = skeleton.fk(theta)[:3, 3]
-        c[3:] = l * (jv - skew(q) @ jw) if frame == "hand_point" else l * jv - a * (skew(q) @ jw)
+    c[:3] = k_a * j[:3]
+    c[3:] = k_l * (j[3:] - skew(q) @ j[:3])
     return c
+
+
+class GainLearner:
+    """A gain the person learns from seeing: ``k ← k + rate (k_seen − k)``, with
+    ``k_seen = (Δseen · Δown) / |Δown|²`` over one interval, used only when their own
+    motion ``Δown`` exceeds ``min_own`` (a still hand teaches nothing) and clipped to
+    ``[0, k_max]``. ``k`` starts at the person's prior."""
+
+    def __init__(self, prior: float, rate: float = 0.15, min_own: float = 0.004,
+                 k_max: float = 10.0) -> None:
+        self.k = float(prior)
+        self.rate, self.min_own, self.k_max = rate, min_own, k_max
+
+    def update(self, d_seen: np.ndarray, d_own: np.ndarray) -> None:
+        """Learn from the seen change ``d_seen`` for the own change ``d_own``."""
+        n2 = float(d_own @ d_own)
+        if n2 < self.min_own ** 2:
+            return
+        k_seen = min(self.k_max, max(0.0, float(d_seen @ d_own) / n2))
+        self.k += self.rate * (k_seen - self.k)
 
 
 def joint_rates_for(c: np.ndarray, u: np.ndarray, theta: np.ndarray, *, w_tilt: float = 0.1,

@@ -18,7 +18,16 @@ from typing import Any
 
 import numpy as np
 
+from console import quat_multiply
 from teleop_imu import body, operator, skeleton
+
+
+def quat_from_rotvec(r: np.ndarray) -> np.ndarray:
+    """Unit quaternion ``[w, x, y, z]`` of the rotation vector ``r`` (rad)."""
+    angle = float(np.linalg.norm(r))
+    if angle < 1e-12:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * np.asarray(r) / angle])
 
 ANATOMY_LO = np.array([-1.6, -2.6, -1.6, -2.6, -1.6])
 ANATOMY_HI = np.array([1.6, 0.9, 0.5, 0.0, 1.6])
@@ -34,11 +43,16 @@ class Person:
 
     Args:
         opts: the ``imu-sim`` options. rng: the person's generator (every later draw too).
+        sensor_rng: the orientation filters' error draws (default: a fixed-seed one).
     """
 
-    def __init__(self, opts: Mapping[str, Any], rng: np.random.Generator) -> None:
+    def __init__(self, opts: Mapping[str, Any], rng: np.random.Generator,
+                 sensor_rng: np.random.Generator | None = None) -> None:
         self.opts = opts
         self.rng = rng
+        self.sensor_rng = sensor_rng or np.random.default_rng(0)
+        self.orient_err = np.zeros((3, 3))
+        """Each sensor's orientation error (rotation vector in its frame, rad)."""
         self.l1 = float(rng.uniform(0.27, 0.34))
         self.l2 = float(rng.uniform(0.30, 0.38))
         self.mount = body.perturbed_mount(rng, 12.0)
@@ -80,6 +94,10 @@ class Person:
     def hand_fbf(self) -> np.ndarray:
         """The real hand point in ``FBf`` (m)."""
         return skeleton.fk(self.theta, self.l1, self.l2)[:3, 3]
+
+    def forearm_fbf(self) -> np.ndarray:
+        """The real forearm's orientation in ``FBf`` (proprioception), (3, 3)."""
+        return skeleton.fk(self.theta, self.l1, self.l2)[:3, :3]
 
     def twitch(self) -> None:
         """The involuntary arm twitch of pressing the button (``press_jerk_rad``)."""
@@ -136,11 +154,25 @@ class Person:
             self.psi_dot = rate
             self.psi += rate * dt
 
-    def readings(self, calib: float) -> dict[str, np.ndarray]:
-        """The sample values: ``quat``, noisy biased ``gyro``, ``calib``, ``truth`` (the hand
-        in ``G``, m, with the shoulder 1.4 m up)."""
+    def readings(self, calib: float, dt: float) -> dict[str, np.ndarray]:
+        """The sample values: ``quat`` with the orientation filter's error, noisy biased
+        ``gyro``, ``calib``, ``truth`` (the hand in ``G``, m, with the shoulder 1.4 m up);
+        ``dt`` (s) since the last reading.
+
+        The orientation error is an Ornstein–Uhlenbeck rotation per sensor, stationary std
+        ``orient_noise_deg`` per axis, time constant 1 s: the slowly wandering error of a
+        sensor-fusion filter (Xsens MTw Awinda: 0.75° RMS roll/pitch, 1.5° heading, dynamic;
+        one figure, the roll/pitch one, for all three axes here).
+        """
         quat, gyro = body.imu_readings(self.theta, self.theta_dot, self.psi, self.psi_dot,
                                        self.mount, self.tilt, self.tilt_dot)
+        sig = math.radians(self.opts["orient_noise_deg"])
+        if sig > 0:
+            a = min(1.0, dt / 1.0)
+            self.orient_err = (1 - a) * self.orient_err + sig * math.sqrt(2 * a) * \
+                self.sensor_rng.standard_normal((3, 3))
+            for i in range(3):
+                quat[i] = quat_multiply(quat[i], quat_from_rotvec(self.orient_err[i]))
         gyro = gyro + self.bias + self.rng.normal(0.0, self.opts["gyro_noise"], (3, 3))
         truth = body.hand_point(self.theta, self.psi, self.l1, self.l2,
                                 np.array([0.0, 0.0, 1.4]))

@@ -52,7 +52,6 @@ from console import (
 from teleop_imu import operator
 from teleop_imu.behaviours import PLANNERS, Behaviour
 from teleop_imu.lsl import IMU_BOUNDS
-from teleop_imu.mapper import TWIST_FRAMES
 from teleop_imu.person import Person
 
 BEHAVIOURS = ("auto", *PLANNERS)
@@ -70,14 +69,11 @@ class SimOperator:
 
     Args:
         person: the body. behaviour: the planner. calibrate: begin with the prelude.
-        profile: the session's effective profile (the mapper's scales as a fallback).
     """
 
-    def __init__(self, person: Person, behaviour: Behaviour, calibrate: bool,
-                 profile: dict) -> None:
+    def __init__(self, person: Person, behaviour: Behaviour, calibrate: bool) -> None:
         self.person = person
         self.behaviour = behaviour
-        self.profile = profile
         self.t_ns = 0
         self.t0_ns = 0
         self.events: list[ModeEvent] = []
@@ -93,6 +89,12 @@ class SimOperator:
         self._clutch_wait = 0.0
         self._last_button = -1.0
         self._r_tool0: np.ndarray | None = None
+        self.k_l = operator.GainLearner(person.scale_belief)
+        """The gain the person believes from their hand to the TCP (learnt by looking)."""
+        self.k_a = operator.GainLearner(person.scale_belief)
+        """The gain the person believes from their forearm's turn to the tool's."""
+        self._own: collections.deque = collections.deque()
+        self._last_seen: tuple | None = None
 
     # ------------------------------------------------------------------ seeing
 
@@ -197,15 +199,41 @@ class SimOperator:
         self._clutch_wait = self.elapsed
         return np.zeros(5)
 
-    def _believed_scales(self) -> tuple[float, float, str]:
-        view = self.seen[3]
-        mapper = self.profile.get("mapper", {})
-        g = float(mapper.get("gain", 0.06))
-        frame = str(mapper.get("twist_frame", TWIST_FRAMES[0]))
-        ea = float(view.scales.get("eps_a", mapper.get("eps_a", 4.0)))
-        el = float(view.scales.get("eps_l", mapper.get("eps_l", 5.0)))
-        b = self.person.scale_belief
-        return g * ea * b, g * el * b, frame
+    def _learn(self) -> None:
+        """Relearn ``k_l`` and ``k_a`` when a newer view shows how the EEF moved since
+        the last one, against how their own hand and forearm moved over that interval
+        (robot time), both while driving (a clutch or mode change restarts it)."""
+        p = self.person
+        t_r = self.t_ns - self._clock_offset
+        self._own.append((t_r, p.hand_fbf(), p.forearm_fbf()))
+        while len(self._own) > 2 and self._own[1][0] <= self.seen[0] - 2_000_000_000:
+            self._own.popleft()
+        t_seen = self.seen[0]
+        last = self._last_seen
+        if self.mode() not in (Mode.COARSE, Mode.FINE) or self._clutching:
+            self._last_seen = None
+            return
+        if last is None:
+            self._last_seen = (t_seen, self.seen[1].copy(), self.seen[2].copy())
+            return
+        if t_seen - last[0] < 100_000_000:
+            return
+        own0, own1 = self._own_at(last[0]), self._own_at(t_seen)
+        if own0 is not None and own1 is not None:
+            self.k_l.update(self.seen[1] - last[1], own1[1] - own0[1])
+            self.k_a.update(operator.rotation_error(self.seen[2], last[2]),
+                            operator.rotation_error(own1[2], own0[2]))
+        self._last_seen = (t_seen, self.seen[1].copy(), self.seen[2].copy())
+
+    def _own_at(self, t_r: int):
+        """The own (hand, forearm) record nearest robot time ``t_r`` (None before any)."""
+        best = None
+        for rec in self._own:
+            if rec[0] <= t_r:
+                best = rec
+            else:
+                break
+        return best
 
     def _predicted_eef(self) -> np.ndarray:
         """Seen EEF (delayed) plus the operator's own commanded motion since then."""
@@ -227,7 +255,8 @@ class SimOperator:
         p = self.person
         if self.mode() in (Mode.CLUTCH, Mode.STANDBY) or self.elapsed - self._clutch_wait < 0.3:
             return np.zeros(5)
-        a, l, frame = self._believed_scales()
+        self._learn()
+        a, l = self.k_a.k, self.k_l.k
         if l <= 1e-9:
             return np.zeros(5)
         pred = self._predicted_eef()
@@ -244,7 +273,7 @@ class SimOperator:
         wn = float(np.linalg.norm(w))
         if wn > 0.3:
             w *= 0.3 / wn
-        c = operator.command_jacobian(p.theta, a, l, frame, pred)
+        c = operator.body_jacobian(p.theta, a, l, p.l1, p.l2)
         theta_dot = operator.joint_rates_for(c, np.concatenate([w, v]), p.theta)
         theta_dot = operator.limit_speed(
             theta_dot, p.speed * (p.opts["careful"] if careful else 1.0))
@@ -255,7 +284,7 @@ class SimOperator:
             self.press(ModeEvent.CLUTCH)
             return np.zeros(5)
         self._efference.append((self.t_ns - self._clock_offset,
-                                (c @ theta_dot)[3:] * dt / p.scale_belief))
+                                (c @ theta_dot)[3:] * dt))
         return theta_dot
 
     def settled(self, goal: np.ndarray, tol: float) -> bool:
@@ -318,6 +347,9 @@ class ImuSimSource(InputSource):
                "or release (m)", min=0.0005, max=0.1),
         Option("scale_error", "float", 0.1, "std of the operator's relative error in the "
                "scale they believe (1)", min=0.0, max=0.5),
+        Option("orient_noise_deg", "float", 0.75, "orientation error of each sensor's "
+               "fusion filter (stationary std per axis, deg; Xsens MTw: 0.75° dynamic)",
+               min=0.0, max=10.0),
         Option("gyro_noise", "float", 0.005, "gyro white noise (rad/s)", min=0.0, max=1.0),
         Option("gyro_bias_walk", "float", 5e-5, "gyro bias random walk (rad/s/√s)", min=0.0,
                max=0.1),
@@ -344,10 +376,10 @@ class ImuSimSource(InputSource):
         if getattr(self, "_opened", False):
             return
         self._opened = True
-        self.person = Person(self.opts, self.context.rng("operator"))
+        self.person = Person(self.opts, self.context.rng("operator"),
+                             self.context.rng("orientation filter"))
         planner = PLANNERS[self._behaviour()]()
-        self.op = SimOperator(self.person, planner, bool(self.opts["calibrate"]),
-                              dict(self.context.profile))
+        self.op = SimOperator(self.person, planner, bool(self.opts["calibrate"]))
         self._period_ns = int(round(1e9 / self.opts["rate_hz"]))
         self._t_ns: int | None = None
         self._trial: int | None = None  # the trial number of the last view
@@ -406,7 +438,7 @@ class ImuSimSource(InputSource):
             self._t_ns = now_ns
             op.t_ns = now_ns
         self._count += 1
-        values = self.person.readings(op.calib())
+        values = self.person.readings(op.calib(), self._period_ns * 1e-9 * max(1, steps))
         events = tuple(op.events)
         op.events.clear()
         sample = Sample(now_ns, self.context.role or self.name, "imu", values, events)

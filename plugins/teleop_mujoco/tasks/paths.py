@@ -91,7 +91,9 @@ class CircleTask(PathTask):
     diameter; the EEF-vs-hand ratios come from dividing by the same figures of the
     operator's hand path (``planar_extents`` on the recorded truth).
     The path counts from when the TCP first comes within ``start_tolerance`` of the
-    shown start point; the trial ends once it has swept ``turns`` turns around the centre.
+    shown start point; the trial ends once it has swept ``turns`` turns around the centre,
+    and succeeds only when the drawn path matches the shown circle: its size within
+    ``size_tolerance`` of the diameter and its shape at most ``max_shape``.
     """
 
     name = "circle"
@@ -104,7 +106,11 @@ class CircleTask(PathTask):
                Option("turns", "float", 1.0, "turns to draw before the trial ends", min=0.25,
                       max=10.0),
                Option("start_tolerance", "float", 0.01, "drawing starts within this of the "
-                      "start point (m)", min=0.001, max=0.2))
+                      "start point (m)", min=0.001, max=0.2),
+               Option("size_tolerance", "float", 0.2, "a success's size may differ from the "
+                      "shown diameter by this share (1)", min=0.01, max=1.0),
+               Option("max_shape", "float", 1.3, "a success's shape (major / minor) is at most "
+                      "this (1; the paper's Table 5 worst is 1.30)", min=1.0, max=10.0))
 
     def reset(self, rng: np.random.Generator) -> TaskSetup:
         """No objects; the circle is shown, centred at ``center`` in ``plane``."""
@@ -140,9 +146,17 @@ class CircleTask(PathTask):
             self._prev_angle = a
             self.phase = "drawing"
         if abs(self._angle) >= 2 * math.pi * self.opts["turns"] and len(self.path) >= 10:
-            self.done, self.success, self.phase = True, True, "done"
+            self.done, self.phase = True, "done"
+            self.success = self._matches()
             self.t_end = state.t_ns
         return TaskStatus(self.phase, self.done, self.success)
+
+    def _matches(self) -> bool:
+        """The drawn path's size within ``size_tolerance`` of the diameter, shape at most
+        ``max_shape``."""
+        size, shape = size_shape(np.array(self.path))
+        ratio = size / (2 * self.opts["radius"])
+        return abs(ratio - 1.0) <= self.opts["size_tolerance"] and shape <= self.opts["max_shape"]
 
     def result(self) -> TrialResult:
         """size_m, shape, size_ratio (vs the displayed diameter), turns drawn."""
