@@ -66,6 +66,55 @@ def test_reach_trial_with_gestures_coarse_fine_and_single_axis():
     assert len(src.pipeline.event_log) >= 3  # START, FINE, SINGLE_AXIS_HELD at least
 
 
+def test_fine_mode_moves_the_robot_s_fine_times_the_hand_measured_at_the_robot():
+    """Fig. 16 measured where it happens: in each FINE episode of the reach trial the
+    robot's TCP moves ``s_fine · R_BL · ΔP`` of the palm's displacement (eq. 3, within
+    0.3 mm + 15 %), read from the robot state and the source's samples, not the mapper's own
+    bookkeeping; and most of the TCP's per-frame steps are under 1 mm. Mutation tried: the
+    mapper keeping s_coarse in FINE fails the first check (20× the displacement)."""
+    from teleop_leap.mapper import R_BL_PAPER
+
+    prof = parse_profile(REACH, name="leap-reach")
+    s = Session(prof, seed=4)
+    rows: list[tuple[str, object, np.ndarray]] = []
+
+    def watch() -> bool:
+        rows.append((s.fsm.mode.value, s.latest.get("hand"), s.state.position.copy()))
+        return False
+
+    try:
+        s.open()
+        s.run(stop=watch)
+    finally:
+        s.close()
+    r_bl = np.array(R_BL_PAPER).reshape(3, 3)
+    s_fine = float(s.mapper.opts["s_fine"])
+    episodes, cur = [], []
+    for mode, sample, eef in rows:
+        if mode == "FINE" and sample is not None and sample.values.get("right_palm") is not None:
+            cur.append((sample, eef))
+        elif cur:
+            episodes.append(cur)
+            cur = []
+    if cur:
+        episodes.append(cur)
+    checked, steps = 0, []
+    for ep in episodes:
+        if len(ep) < 100:
+            continue
+        palm0 = np.asarray(ep[5][0].values["right_palm"], float)
+        palm1 = np.asarray(ep[-1][0].values["right_palm"], float)
+        want = s_fine * r_bl @ (palm1 - palm0)
+        got = ep[-1][1] - ep[5][1]
+        assert np.linalg.norm(got - want) < 0.0003 + 0.15 * np.linalg.norm(want), (got, want)
+        checked += 1
+        frames = [e for k, (smp, e) in enumerate(ep) if k == 0 or smp is not ep[k - 1][0]]
+        steps += list(np.linalg.norm(np.diff(np.array(frames), axis=0), axis=1))
+    assert checked >= 1
+    steps_mm = np.array(steps) * 1e3
+    assert np.mean(steps_mm < 1.0) > 0.5 and steps_mm.max() > 0.0
+
+
 def _study(task: str, seeds: range) -> list[tuple[dict, np.ndarray]]:
     out = []
     for seed in seeds:
@@ -114,16 +163,25 @@ def test_pick_place_20_seeds():
     assert sum(ok) >= 18
 
 
+PAPER_FIG_11 = {"grab": (62.72, 10.51), "move": (36.19, 8.41), "insert": (39.74, 9.48)}
+"""The Leap gesture paper, Fig. 11: phase times, mean ± SD over ten sets by two operators (s)."""
+
+
+@pytest.fixture(scope="module")
+def peg_rows():
+    return _study("peg-in-hole", range(20))
+
+
 @pytest.mark.slow
-def test_peg_in_hole_20_seeds_phase_times_and_fine_steps():
-    rows = _study("peg-in-hole", range(20))
+def test_peg_in_hole_20_seeds_phase_times_and_fine_steps(peg_rows):
+    rows = peg_rows
     ok = [r["success"] is True for r, _ in rows]
     no_stop = [r["force_stops"] == 0 for r, _ in rows]
     hist, under_1mm = _step_histogram(rows)
     print(f"\npeg-in-hole with leap-sim: {sum(ok)}/20 inserted, {sum(no_stop)}/20 without "
           f"FORCE_STOP; max force {max(r['max_force_n'] for r, _ in rows):.1f} N")
-    print("phase times (paper Fig. 11: grab / move / insert; its values are not available"
-          " here, so ours only):")
+    print("phase times (ours; paper Fig. 11: grab 62.72 ± 10.51, move 36.19 ± 8.41, insert "
+          "39.74 ± 9.48 s):")
     print(_phase_table(rows, ("grab", "move", "insert")))
     print("fine-mode step sizes per tracking frame (paper Fig. 16: most under 1 mm):")
     print(hist)
@@ -132,6 +190,23 @@ def test_peg_in_hole_20_seeds_phase_times_and_fine_steps():
     assert sum(ok) >= 16
     assert sum(no_stop) >= 18
     assert under_1mm > 0.5
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "Fig. 11: the simulated Leap operator is 4-9x faster than the paper's (issue 18 measured "
+    "7.3 / 11.7 / 10.4 s against 62.7 / 36.2 / 39.7 s) and its longest phase is the move, "
+    "not the grab: it has no reaction time, no Fitts'-law movement time and no visual search "
+    "for the peg, and it aligns in one approach; the human operator model (issue 18, item "
+    "4) is not built yet. Strict: it fails the day it matches."))
+def test_fig_11_phase_times_match_the_paper_within_one_sd(peg_rows):
+    """Each phase's mean over the successful seeds within the paper's ± 1 SD, and the
+    grab phase the longest, as in Fig. 11."""
+    ok = [r for r, _ in peg_rows if r["success"] is True]
+    means = {k: float(np.mean([r["phases"][k] for r in ok])) for k in PAPER_FIG_11}
+    for k, (mean, sd) in PAPER_FIG_11.items():
+        assert abs(means[k] - mean) <= sd, (k, means[k], mean, sd)
+    assert max(means, key=means.get) == "grab", means
 
 
 @pytest.mark.slow

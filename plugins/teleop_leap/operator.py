@@ -32,7 +32,7 @@ from teleop_leap.hand import Gesture
 from teleop_leap.planner import Plan, TaskPlanner
 from teleop_leap.protocol import Hand, HandFrame
 
-__all__ = ["OperatorParams", "Plan", "Seen", "SimOperator", "TaskPlanner"]
+__all__ = ["OperatorParams", "Perception", "Plan", "Seen", "SimOperator", "TaskPlanner"]
 
 R_BL_DEFAULT = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 PALM_HOME = np.array([0.0, 0.22, 0.0])
@@ -91,6 +91,65 @@ class Seen:
     targets: dict
     phase: str
     safety: str
+
+
+class Perception:
+    """Where a person judges the scene's things to be, by eye: never the exact poses.
+
+    Each thing (an object, a goal, a target; a target named ``grasp`` shares the first
+    object's error, ``place`` the first goal's) is seen with an error drawn once per
+    trial and kept (a person misjudges a position consistently, not afresh every frame):
+    ``depth_sd_m`` along the viewing direction (B's x: the operator faces the robot) and
+    ``lateral_sd_m`` across it. The defaults come from human acuity, not from the papers:
+    depth ``D² η / b`` with a 1 m viewing distance ``D``, stereoacuity ``η`` ≈ 20 arcsec
+    and ``b`` = 65 mm between the eyes (1.5 mm; Howard & Rogers, *Seeing in Depth*, 2002);
+    across, twice a 10 arcsec vernier acuity at 1 m (0.1 mm). A thing under
+    the gripper (within ``occlusion_m`` horizontally, below it) is hidden: its last
+    judged position is kept. The EEF itself is seen as it is.
+    """
+
+    def __init__(self, rng: np.random.Generator, depth_sd_m: float = 0.0015,
+                 lateral_sd_m: float = 0.0001, occlusion_m: float = 0.03) -> None:
+        self.rng = rng
+        self.sd = np.array([depth_sd_m, lateral_sd_m, lateral_sd_m])
+        self.occlusion_m = occlusion_m
+        self.error: dict[str, np.ndarray] = {}
+        self.last: dict[str, np.ndarray] = {}
+
+    def new_trial(self) -> None:
+        """A new scene: judge everything afresh."""
+        self.error.clear()
+        self.last.clear()
+
+    def _error(self, key: str) -> np.ndarray:
+        if key not in self.error:
+            self.error[key] = self.sd * self.rng.standard_normal(3)
+        return self.error[key]
+
+    def judge(self, key: str, value: np.ndarray, eef: np.ndarray, hideable: bool = True
+              ) -> np.ndarray:
+        """``value`` (position first, m, in B; further components kept) as judged."""
+        value = np.asarray(value, float)
+        if hideable and key in self.last and float(np.linalg.norm(
+                value[:2] - eef[:2])) < self.occlusion_m and float(value[2]) < float(eef[2]):
+            return self.last[key]
+        out = value.copy()
+        out[:3] = value[:3] + self._error(key)
+        self.last[key] = out
+        return out
+
+    def scene(self, eef: np.ndarray, grasped: bool, objects: dict, goals: dict,
+              targets: dict) -> tuple[dict, dict, dict]:
+        """Objects, goals and targets as judged (dicts of arrays); a grasped object is in
+        plain sight (it hangs below the gripper)."""
+        share = {"grasp": next(iter(objects), ""), "place": next(iter(goals), "")}
+        seen_t = {}
+        for k, v in targets.items():
+            v = np.asarray(v, float).copy()
+            v[:3] += self._error(share.get(k) or k)
+            seen_t[k] = v
+        return ({k: self.judge(k, v, eef, not grasped) for k, v in objects.items()},
+                {k: self.judge(k, v, eef) for k, v in goals.items()}, seen_t)
 
 
 @dataclass

@@ -21,6 +21,27 @@ if TYPE_CHECKING:
     from teleop_leap.operator import OperatorParams, Seen
 
 
+SEARCH_AFTER_S = 0.3
+"""Time resting on the block before the operator starts searching for the hole (s)."""
+SEARCH_PRESS_M = 0.0003
+"""How far below the seen TCP the operator aims while searching: a light push (m)."""
+SEARCH_PITCH_M = 0.00015
+SEARCH_SPEED_M_S = 0.003
+SEARCH_MAX_M = 0.006
+
+
+def spiral(t: float) -> np.ndarray:
+    """Offset (m) at ``t`` (s) along an Archimedean spiral of pitch ``SEARCH_PITCH_M``
+    travelled at about ``SEARCH_SPEED_M_S``, restarting beyond ``SEARCH_MAX_M``: it passes
+    within half a pitch (0.075 mm) of every point of the disc, inside the 0.08 mm clearance."""
+    a = SEARCH_PITCH_M / (2 * np.pi)
+    # arc length of r = a φ is ≈ a φ² / 2: φ(t) = sqrt(2 v t / a)
+    phi = float(np.sqrt(2 * SEARCH_SPEED_M_S * max(t, 0.0) / a))
+    phi_max = SEARCH_MAX_M / a
+    phi = phi % phi_max
+    return a * phi * np.array([np.cos(phi), np.sin(phi)])
+
+
 @dataclass
 class Plan:
     """The planner's wish for this frame."""
@@ -51,6 +72,9 @@ class TaskPlanner:
         self.backoff_dir = np.zeros(3)
         self.backoffs = 0
         self.done_gestures: set[int] = set()
+        self.search_s = 0.0
+        """Time spent searching for the hole so far (s)."""
+        self._search_prev: float | None = None
 
     def _to(self, stage: str, t: float) -> None:
         self.stage, self.t_stage = stage, t
@@ -92,7 +116,7 @@ class TaskPlanner:
             self.backoff_until = t + 0.4
             self.backoff_dir = v.force / fn
             self.backoffs += 1
-            if self.stage == "insert":
+            if self.stage == "insert" and self._search_prev is None:
                 self._to("lower", t)
         if t < self.backoff_until:
             return Plan(pred + 0.004 * self.backoff_dir, Mode.FINE)
@@ -147,6 +171,17 @@ class TaskPlanner:
             return plan
         if st == "insert":
             mouth = float(goal[2])
+            if bottom > mouth - 0.004 and (self._search_prev is not None or (
+                    t - self.t_stage > SEARCH_AFTER_S and fn > 1.0)):
+                # resting on the block beside the hole: the paper's compliant search, a
+                # horizontal spiral keeping contact until the force drops (the peg falls in)
+                # (the spiral goes on where it was after a back-off)
+                if self._search_prev is not None:
+                    self.search_s += min(t - self._search_prev, 0.05)
+                self._search_prev = t
+                return Plan(np.array([*(xy + spiral(self.search_s)),
+                                      pred[2] - SEARCH_PRESS_M]), Mode.FINE)
+            self._search_prev = None
             if bottom > mouth - 0.004:  # the tip is not in yet: fine, single axis, down
                 return Plan(np.array([*xy, pred[2] - 0.01]), Mode.SINGLE_AXIS)
             # the walls guide the peg now: push it home in COARSE, slowing as it arrives

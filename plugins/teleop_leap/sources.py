@@ -34,7 +34,7 @@ from console import (
     require,
 )
 from teleop_leap.gestures import GestureClassifier
-from teleop_leap.operator import OperatorParams, Seen, SimOperator
+from teleop_leap.operator import OperatorParams, Perception, Seen, SimOperator
 from teleop_leap.pipeline import ENROLL_HINT, HANDS_BOUNDS, REJECTED_HINT_S, HandPipeline
 from teleop_leap.protocol import (
     DEFAULT_URL,
@@ -170,6 +170,11 @@ class LeapSimSource(_HandsSource):
                "(Poisson; 0 = never)", min=0.0, max=600.0),
         Option("dropout_s", "float", 0.4, "duration of a tracking loss (s)", min=0.01,
                max=10.0),
+        Option("depth_error_m", "float", 0.0015, "std of the operator's misjudgement of a "
+               "thing's position along the viewing direction (B's x; m, once per trial; "
+               "stereoacuity 20 arcsec at 1 m, 65 mm between the eyes)", min=0.0, max=0.05),
+        Option("lateral_error_m", "float", 0.0001, "the same across the viewing direction "
+               "(m; twice a 10 arcsec vernier acuity at 1 m)", min=0.0, max=0.05),
     )
 
     def open(self) -> None:
@@ -194,6 +199,9 @@ class LeapSimSource(_HandsSource):
         self._pending: TaskView | None = None
         self._trial: int | None = None  # the trial number of the last view
         self._dropout_rng = self.context.rng("leap-sim/dropout")
+        self.perception = Perception(self.context.rng("leap-sim/perception"),
+                                     depth_sd_m=float(self.opts["depth_error_m"]),
+                                     lateral_sd_m=float(self.opts["lateral_error_m"]))
         self._lost_until = -1
         self.dropouts = 0
         self._open = True
@@ -204,6 +212,7 @@ class LeapSimSource(_HandsSource):
     def observe(self, state: RobotState, view: TaskView) -> None:
         if self._trial is not None and view.trial != self._trial:
             self.operator.new_trial()
+            self.perception.new_trial()
         self._trial = view.trial
         self._pending = view
 
@@ -211,17 +220,18 @@ class LeapSimSource(_HandsSource):
         """Only where ``read`` makes a frame: the operator sees at the frame rate."""
         return self._next_ns is None or now_ns >= self._next_ns
 
-    @staticmethod
-    def _seen(now_ns: int, view: TaskView) -> Seen:
+    def _seen(self, now_ns: int, view: TaskView) -> Seen:
+        """What the person makes of ``view``: the EEF as it is, the scene's things where
+        they judge them (``Perception``)."""
         scales = dict(view.scales)
         safety = getattr(view.safety, "name", str(view.safety))
+        eef = np.asarray(view.eef, float).copy()
+        objects, goals, targets = self.perception.scene(eef, bool(view.grasped), view.objects,
+                                                        view.goals, view.targets)
         return Seen(
-            now_ns, np.asarray(view.eef, float).copy(), float(view.gripper), Mode(view.mode),
+            now_ns, eef, float(view.gripper), Mode(view.mode),
             float(scales.get("s", 1.0)), np.asarray(view.force, float).copy(),
-            bool(view.grasped), {k: np.asarray(v, float) for k, v in view.objects.items()},
-            {k: np.asarray(v, float) for k, v in view.goals.items()},
-            {k: np.asarray(v, float) for k, v in view.targets.items()}, str(view.phase),
-            safety)
+            bool(view.grasped), objects, goals, targets, str(view.phase), safety)
 
     def read(self, now_ns: int) -> Sample | None:
         if not getattr(self, "_open", False):
