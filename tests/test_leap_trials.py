@@ -194,11 +194,12 @@ def test_peg_in_hole_20_seeds_phase_times_and_fine_steps(peg_rows):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "Fig. 11: the simulated Leap operator is 4-9x faster than the paper's (issue 18 measured "
-    "7.3 / 11.7 / 10.4 s against 62.7 / 36.2 / 39.7 s) and its longest phase is the move, "
-    "not the grab: it has no reaction time, no Fitts'-law movement time and no visual search "
-    "for the peg, and it aligns in one approach; the human operator model (issue 18, item "
-    "4) is not built yet. Strict: it fails the day it matches."))
+    "Fig. 11: the simulated Leap operator grabs and moves 5-9x faster than the paper's "
+    "operators (seeds 1-2: grab 6.6 / 6.4 s, move 10.9 / 10.5 s against 62.7 and 36.2 s) and "
+    "its longest phase is the insert (47.9 / 49.6 s against 39.7 s: the search for the "
+    "hole), not the grab: it has no reaction time, no Fitts'-law movement time and no "
+    "visual search for the peg; the human operator model (issue 18, item 4) is not built "
+    "yet. Strict: it fails the day it matches."))
 def test_fig_11_phase_times_match_the_paper_within_one_sd(peg_rows):
     """Each phase's mean over the successful seeds within the paper's ± 1 SD, and the
     grab phase the longest, as in Fig. 11."""

@@ -125,7 +125,7 @@ def test_oracle_inserts_the_peg(profile):
     r = run_headless(profile, seed=4, task="peg-in-hole", operator="oracle")
     assert r["success"] is True, r
     assert set(r["phases"]) == {"grab", "move", "insert"}
-    assert r["metrics"]["clearance_mm"] == pytest.approx(CLEARANCE_M * 1e3) == pytest.approx(0.08)
+    assert r["metrics"]["clearance_mm"] == pytest.approx(CLEARANCE_M * 1e3) == pytest.approx(1.0)
     assert r["force_stops"] == 0 and r["touch_violations"] == 0
     assert r["time_over_threshold_s"] == 0.0
 

@@ -23,8 +23,9 @@ if TYPE_CHECKING:
 
 SEARCH_AFTER_S = 0.3
 """Time resting on the block before the operator starts searching for the hole (s)."""
-SEARCH_PRESS_M = 0.0003
-"""How far below the seen TCP the operator aims while searching: a light push (m)."""
+SEARCH_PRESS_M = 0.0005
+"""How far below the block's top the operator aims the peg's bottom while searching: a
+light push that keeps the contact (m)."""
 SEARCH_PITCH_M = 0.00015
 SEARCH_SPEED_M_S = 0.003
 SEARCH_MAX_M = 0.006
@@ -179,8 +180,8 @@ class TaskPlanner:
                 if self._search_prev is not None:
                     self.search_s += min(t - self._search_prev, 0.05)
                 self._search_prev = t
-                return Plan(np.array([*(xy + spiral(self.search_s)),
-                                      pred[2] - SEARCH_PRESS_M]), Mode.FINE)
+                z = v.eef[2] - (bottom - (mouth - SEARCH_PRESS_M))  # the peg's bottom pressed
+                return Plan(np.array([*(xy + spiral(self.search_s)), z]), Mode.FINE)
             self._search_prev = None
             if bottom > mouth - 0.004:  # the tip is not in yet: fine, single axis, down
                 return Plan(np.array([*xy, pred[2] - 0.01]), Mode.SINGLE_AXIS)

@@ -58,8 +58,7 @@
 
   Task fixtures: the cylinder (diameter 40 mm, 80 mm tall, 0.1 kg) for pick-place; the peg
   (20 x 20 x 100 mm, 0.08 kg) and the hole block (mocap body, 100 x 100 x 40 mm with a
-  20.16 x 20.16 mm square hole: 0.08 mm clearance per side, the Leap paper's) for
-  peg-in-hole. Tasks place them
+  22 x 22 mm square hole: 1.0 mm clearance per side) for peg-in-hole. Tasks place them
   through TaskSetup; the backend compiles the scene without the ones a task does not use
   (their body poses here keep them clear of the arm when the file is viewed on its own).
 
@@ -180,15 +179,15 @@
       <geom name="object_peg" class="env" type="box" size="0.01 0.01 0.05" mass="0.08"
             condim="4" rgba="0.2 0.4 0.85 1"/>
     </body>
-    <!-- peg-in-hole block: 20.16 x 20.16 mm square hole, 40 mm deep, in a 100 x 100 mm block -->
+    <!-- peg-in-hole block: 22 x 22 mm square hole, 40 mm deep, in a 100 x 100 mm block -->
     <body name="hole" mocap="true" pos="-0.2 -0.3 0">
-      <geom name="fixture_hole_px" class="env" type="box" pos=" 0.02958 0 0.02" size="0.0195 0.05 0.02"
+      <geom name="fixture_hole_px" class="env" type="box" pos=" 0.0305 0 0.02" size="0.0195 0.05 0.02"
             rgba="0.5 0.5 0.5 1"/>
-      <geom name="fixture_hole_nx" class="env" type="box" pos="-0.02958 0 0.02" size="0.0195 0.05 0.02"
+      <geom name="fixture_hole_nx" class="env" type="box" pos="-0.0305 0 0.02" size="0.0195 0.05 0.02"
             rgba="0.5 0.5 0.5 1"/>
-      <geom name="fixture_hole_py" class="env" type="box" pos="0  0.02958 0.02" size="0.01008 0.0195 0.02"
+      <geom name="fixture_hole_py" class="env" type="box" pos="0  0.0305 0.02" size="0.011 0.0195 0.02"
             rgba="0.5 0.5 0.5 1"/>
-      <geom name="fixture_hole_ny" class="env" type="box" pos="0 -0.02958 0.02" size="0.01008 0.0195 0.02"
+      <geom name="fixture_hole_ny" class="env" type="box" pos="0 -0.0305 0.02" size="0.011 0.0195 0.02"
             rgba="0.5 0.5 0.5 1"/>
     </body>
   </worldbody>

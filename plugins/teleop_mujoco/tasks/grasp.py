@@ -45,12 +45,10 @@ CYLINDER_R = 0.02
 CYLINDER_H = 0.08
 PEG_HALF = 0.01
 PEG_H = 0.10
-HOLE_HALF = 0.01008
+HOLE_HALF = 0.011
 HOLE_DEPTH = 0.04
 CLEARANCE_M = HOLE_HALF - PEG_HALF
-"""Peg-in-hole clearance per side (m): a 20 mm square peg in a 20.16 mm square hole, the
-Leap gesture paper's 0.08 mm (its peg is a 12 mm cylinder; the square peg and the 40 mm
-depth are this scene's). MuJoCo inserts it: the oracle on seeds 0–2 with at most 1.4 N."""
+"""Peg-in-hole clearance per side (m): a 20 mm square peg in a 22 mm square hole."""
 UPRIGHT_COS = math.cos(math.radians(10.0))
 
 
@@ -255,17 +253,18 @@ class PickPlaceTask(Grasping):
 class PegInHoleTask(Grasping):
     """Pick a 20 mm square peg, carry it to the hole block and insert it.
 
-    Clearance: 0.08 mm per side (20.16 mm hole), the Leap gesture paper's. MuJoCo is not
-    the limit: with the oracle (peg centred to ≈ 0.01 mm) the 2 ms contact model inserts
-    it (seeds 0–2, at most 1.4 N; 0.5 … 0.02 mm were checked before too); an operator
-    whose aim is off by more must find the hole by feel. Inserted means the peg is upright,
-    centred within the clearance and its bottom ``insert_depth`` below the block's top.
+    Clearance: 1.0 mm per side (22 mm hole). MuJoCo itself is not the limit: with the
+    oracle (peg centred to ≈ 0.01 mm) the 2 ms contact model inserted the peg at 0.5, 0.25,
+    0.1 and 0.02 mm per side too (checked with scene copies); 1 mm is chosen so a person's
+    few-millimetre aim, corrected by feel, gets the peg in after some jams (the
+    ``oracle-sloppy`` operator). Inserted means the peg is upright, centred within the
+    clearance and its bottom ``insert_depth`` below the block's top.
     Phases (the paper's Fig. 11): grab (first motion to grasp), move (grasp to the peg's
     tip inside the hole's mouth or touching the block), insert (to inserted).
     """
 
     name = "peg-in-hole"
-    description = "pick a 20 mm square peg and insert it into its hole (0.08 mm clearance)"
+    description = "pick a 20 mm square peg and insert it into a 22 mm hole (1 mm clearance)"
     options = (
         Option("start", "floats", [0.45, 0.15], "peg start in B (x, y; m)", length=2,
                min=-1.0, max=1.0),
