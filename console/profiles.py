@@ -47,7 +47,8 @@ UI_OPTIONS = (
 )
 DEFAULT_KEYS = {
     "estop": "space", "recover": "r", "trial": "t", "switch_profile": "p",
-    "clutch": "c", "keyboard": "k", "quit": "q",
+    "clutch": "c", "keyboard": "k", "help": "question_mark", "log": "l", "view": "w",
+    "quit": "q",
 }
 """The dashboard's own binding id -> default key (Textual key names). The mapper's scale
 keys (``<scale>_down`` / ``<scale>_up``) come from its ``scale_specs``; ``[ui.keys]``

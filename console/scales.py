@@ -26,6 +26,8 @@ class ScaleSpec:
         key_down, key_up: default keys (Textual key names; "" for none); a profile's
             ``[ui.keys]`` remaps them as ``<name>_down`` / ``<name>_up``.
         ratio_with: the scale shown after this one as ``label : label`` ("" for none).
+        per_mode: the mapper keeps a value per mode and reports the active mode's (the
+            dashboard names the mode beside it: ``fine s = 0.05``).
     """
 
     name: str
@@ -39,6 +41,7 @@ class ScaleSpec:
     key_down: str = ""
     key_up: str = ""
     ratio_with: str = ""
+    per_mode: bool = False
 
     def stepped(self, value: float, direction: int) -> float:
         """The value one key press up (+1) or down (−1) from ``value``.

@@ -364,6 +364,27 @@ class SourceHealth:
     note: str = ""
 
 
+LOG_ORIGINS = ("key", "gesture", "governor", "engine", "device", "recording")
+"""Where a log line came from: an operator key, a gesture, the safety governor, the engine
+itself, an input device, the recording."""
+
+
+@frozen
+class LogLine:
+    """One line of the session's log (``Snapshot.log``).
+
+    Attributes:
+        seq: its number in the session (from 1; a line rewritten in place keeps it).
+        t_s: session time (s since the first tick). origin: one of ``LOG_ORIGINS``.
+        text: the full message.
+    """
+
+    seq: int
+    t_s: float
+    origin: str
+    text: str
+
+
 @frozen
 class SafetyStatus:
     """The governor's verdict for one tick.
@@ -418,7 +439,8 @@ class Snapshot:
         gesture: latest gesture reading (None for schemes without gestures).
         scales: active scale factors by name, in display order (e.g. eps_a, eps_l or s).
         scale_specs: the mapper's ``console.ScaleSpec`` declarations of them.
-        force, torque: wrench in ``B`` (N, N·m). vibration_hz: the first feedback sink's
+        force, torque: wrench in ``B`` (N, N·m). force_peak: the largest |Fx|, |Fy|, |Fz|
+        and |F| of the last 2 s of engine time (N). vibration_hz: the first feedback sink's
         output per axis (Hz). feedback: every sink's output by role, in profile order.
         eef: TCP position (m). target: the operator's commanded target position, if any.
         objects: object positions (m). goals: goal areas ``[x, y, z, r]``.
@@ -431,6 +453,7 @@ class Snapshot:
         trial: trial number (0 before the first). trial_running: a trial is in progress.
         results: finished trials of this session, in order, with their scale label.
         events: the newest safety / mode events (text, newest last).
+        log: the same events as ``LogLine``s (time, origin), newest last.
         recording: recording path and size in bytes ("" / 0 when not recording).
         profile: the profile name. keyboard: keyboard driving on.
         workspace: the backend's workspace box (low, high corners in B, m), if any.
@@ -444,6 +467,7 @@ class Snapshot:
     scale_specs: tuple[Any, ...] = ()
     force: tuple[float, float, float] = (0.0, 0.0, 0.0)
     torque: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    force_peak: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     vibration_hz: tuple[float, float, float] = (0.0, 0.0, 0.0)
     feedback: tuple[tuple[str, tuple[float, float, float]], ...] = ()
     eef: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -461,6 +485,7 @@ class Snapshot:
     trial_running: bool = False
     results: tuple[tuple[str, TrialResult], ...] = ()
     events: tuple[str, ...] = ()
+    log: tuple[LogLine, ...] = ()
     recording: str = ""
     recording_bytes: int = 0
     profile: str = ""

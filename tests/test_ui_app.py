@@ -144,7 +144,7 @@ async def test_every_panel_exists_and_updates_from_a_scripted_session():
         await pilot.pause(0.1)
         board = panel_text(app, "scoreboard")
         assert "ratio" in board and "touch" in board and "boundary" in board
-        row = next(line for line in board.splitlines() if "--:--" in line)
+        row = next(line for line in board.splitlines() if "stopped" in line)
         assert row.split()[1:5] == [app.last.results[0][0], "1", "0", "In"]
 
 
@@ -259,12 +259,13 @@ async def test_bindings_clutch_keyboard_and_unbound_keys_drive():
         await pilot.pause(0.1)
         assert "keyboard driving ON" in panel_text(app, "mode")
         x0 = app.last.eef[0]
-        for _ in range(15):  # a held "up" key: the terminal repeats it at ~30 Hz
-            await press(pilot, "up")
+        for _ in range(15):  # a held "right" key: the terminal repeats it at ~30 Hz
+            await press(pilot, "right")
             await pilot.pause(0.03)
         await until(pilot, lambda: app.last.eef[0] > x0 + 0.01, 1.0, "keyboard motion +x")
         await press(pilot, "k")
         await until(pilot, lambda: not app.last.keyboard, 1.0, "keyboard off")
+        await pilot.pause(0.1)  # the footer leaves the driving keys
         # scale keys: the passthrough mapper has no eps_a / eps_l / s, so they are hidden
         footer = screen_text(app).splitlines()[-1]
         assert "clutch" in footer and "eps_a" not in footer and "-= s" not in footer

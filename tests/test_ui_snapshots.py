@@ -1,4 +1,4 @@
-"""Snapshot tests of the dashboard (pytest-textual-snapshot) at 100×30 and 160×48.
+"""Snapshot tests of the dashboard (pytest-textual-snapshot) at 80×24, 100×30 and 160×48.
 
 The picture must not depend on the machine's speed, so the engine runs headless in
 simulated time (the real ``Session`` on ``profiles/demo-point.toml``, seed 0): three reach
@@ -92,7 +92,8 @@ async def _settle(pilot) -> None:
     await pilot.pause(0.3)
 
 
-@pytest.mark.parametrize("size", [(100, 30), (160, 48)], ids=["100x30", "160x48"])
+@pytest.mark.parametrize("size", [(80, 24), (100, 30), (160, 48)],
+                         ids=["80x24", "100x30", "160x48"])
 def test_dashboard_snapshot(snap_compare, session_snapshot, size):
     app = create_app(load_profile(DEMO), engine=SnapshotHandle(session_snapshot))
     assert snap_compare(app, terminal_size=size, run_before=_settle)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import os
 import sys
 import time
@@ -30,6 +31,7 @@ from textual.events import Key
 
 from console.app.screens import ConfirmScreen, Dashboard, ProfileErrorsScreen, ProfileListScreen
 from console.app.views import format_bytes
+from console.app.widgets import LogPanel
 from console.engine.commands import CommandKind, OperatorCommand
 from console.engine.transport import EngineHandle
 from console.errors import ConsoleError, ProfileError
@@ -51,8 +53,11 @@ BINDING_SPECS: tuple[tuple[str, str, str, bool], ...] = (
     ("trial", "trial", "trial", False),
     ("switch_profile", "switch_profile", "profile", False),
     ("clutch", "clutch", "clutch", False),
-    ("keyboard", "keyboard", "keys", False),
+    ("keyboard", "keyboard", "drive", False),
     ("quit", "quit", "quit", False),
+    ("help", "help", "help", False),
+    ("log", "log", "log", False),
+    ("view", "toggle_view", "log/map", False),
 )
 """The dashboard's own bindings; default keys come from ``console.profiles.DEFAULT_KEYS`` and
 a profile's ``[ui.keys]`` remaps them by id. E-stop is a priority binding: it acts on every
@@ -60,10 +65,55 @@ screen, modals included. The mapper's scale keys (its ``scale_specs``) go in aft
 ``SCALE_KEYS_AFTER``, one group per scale."""
 SCALE_KEYS_AFTER = "switch_profile"
 
+DRIVE_SPECS: tuple[tuple[str, str, str], ...] = (
+    # key, footer group, footer text: screen directions of the top view (x→ y↑)
+    ("left", "x", "x−"), ("right", "x", "x+"),
+    ("down", "y", "y−"), ("up", "y", "y+"),
+    ("pagedown", "z", "z−"), ("pageup", "z", "z+"),
+    ("g", "", "grip"), ("enter", "", "start"),
+)
+"""The keyboard source's keys, shown in the footer (and sent) while ``k`` is on."""
+
+DRIVE_HELP = {
+    "left": "TCP −x: left on the top view", "right": "TCP +x: right on the top view",
+    "down": "TCP −y: down on the top view", "up": "TCP +y: up on the top view",
+    "pagedown": "TCP −z: down on the side view", "pageup": "TCP +z: up on the side view",
+    "g": "open / close the gripper", "enter": "START (leave STANDBY)",
+}
+"""What each driving key does, for the help screen."""
+
+SHOWN_WHILE_DRIVING = ("trial", "keyboard", "quit", "help")
+"""The dashboard keys the footer keeps (after e-stop and the driving keys) while the
+keyboard drives; the others still act."""
+
+ACTION_HELP = {
+    "estop": "e-stop: latch ESTOP now (works on every screen)",
+    "recover": "recover: clear the latches after a yes (the robot stays still)",
+    "trial": "start a trial, or stop the running one (shown as stopped)",
+    "switch_profile": "switch profile (between trials); the new engine homes the robot",
+    "clutch": "clutch: robot still; origins renewed on release",
+    "keyboard": "keyboard driving on/off (then the keys below drive the TCP)",
+    "help": "this help",
+    "log": "the session's full log, scrollable (Esc closes)",
+    "toggle_view": "swap the workspace and the log in their shared panel",
+    "quit": "quit: hold the robot, close the recording (asks while recording)",
+}
+"""What each dashboard action does, for the help screen and the command palette."""
+
 
 def _core_bindings() -> list[Binding]:
-    return [Binding(DEFAULT_KEYS[bid], action, text, id=bid, priority=priority)
-            for bid, action, text, priority in BINDING_SPECS]
+    out = [Binding(DEFAULT_KEYS[bid], action, text, id=bid, priority=priority)
+           for bid, action, text, priority in BINDING_SPECS]
+    groups = {g: Binding.Group(f"{g} ", compact=True) for _, g, _ in DRIVE_SPECS if g}
+    # no ids: the keymap moves the bindings it names to the end, these stay first
+    out += [Binding(key, f"drive({key!r})", text if not group else group,
+                    key_display=PAGE_KEYS.get(key), group=groups.get(group))
+            for key, group, text in DRIVE_SPECS]
+    return out
+
+
+PAGE_KEYS = {"pagedown": "⇟", "pageup": "⇞"}
+"""How the footer writes the page keys (their names are too long for a compact group)."""
 
 
 def scale_bindings(specs: tuple[ScaleSpec, ...]) -> list[Binding]:
@@ -102,7 +152,8 @@ class TeleopApp(App[int]):
 
     CSS_PATH = "console.tcss"
     TITLE = "teleop console"
-    ENABLE_COMMAND_PALETTE = False
+    ENABLE_COMMAND_PALETTE = True
+    COMMAND_PALETTE_BINDING = "ctrl+p"
     BINDINGS = [*_core_bindings()]  # a list display: typed as App's own BINDINGS
 
     def __init__(self, profile: Profile | str | Path | None = None, *,
@@ -121,9 +172,12 @@ class TeleopApp(App[int]):
         self.profile: Profile | None = None
         self.profile_source = str(profile) if profile is not None else "default profile"
         self.problems: list[str] = []
+        self._bound_driving = False
         self.scale_specs: tuple[ScaleSpec, ...] = ()
         """The profile's mapper's scale declarations (its keys are bound)."""
         self.last: Snapshot | None = None
+        self.recordings: list[tuple[str, float, int]] = []
+        """Recordings written so far: (path, duration s, finished trials)."""
         self.engine_state = "starting"
         self.started_at = time.monotonic()
         self.first_snapshot_s: float | None = None
@@ -160,13 +214,21 @@ class TeleopApp(App[int]):
         self._bind_profile(self.profile)
         self.sub_title = self.profile.name
 
-    def _bind_profile(self, profile: Profile) -> None:
-        """The dashboard's bindings with ``profile``'s mapper's scale keys, then its keys."""
+    def _bind_profile(self, profile: Profile, driving: bool = False) -> None:
+        """The dashboard's bindings with ``profile``'s mapper's scale keys, then its keys.
+        ``driving`` (keyboard driving on): the footer shows the driving keys, with e-stop,
+        trial, keyboard, quit and help; the other keys still act but leave the footer."""
         self.scale_specs = self._mapper_specs(profile)
+        self._bound_driving = driving
         core = _core_bindings()
         at = [b.id for b in core].index(SCALE_KEYS_AFTER) + 1
-        self._bindings = BindingsMap([*core[:at], *scale_bindings(self.scale_specs),
-                                      *core[at:]])
+        bindings = [*core[:at], *scale_bindings(self.scale_specs), *core[at:]]
+        if driving:
+            first = [b for b in bindings if b.action.startswith("drive(")] + [
+                b for b in bindings if b.id == "estop" or b.id in SHOWN_WHILE_DRIVING]
+            bindings = first + [dataclasses.replace(b, show=False) for b in bindings
+                                if b not in first]
+        self._bindings = BindingsMap(bindings)
         self.set_keymap(dict(profile.ui_keys))
 
     def _mapper_specs(self, profile: Profile) -> tuple[ScaleSpec, ...]:
@@ -280,7 +342,11 @@ class TeleopApp(App[int]):
                 n for n, _ in snap.scales]
             self.last = snap
             self.dashboard.snapshot = snap
-            if rebind:
+            if self.dashboard.switching:
+                self.dashboard.switching = ""  # the new engine is live
+            if snap.keyboard != self._bound_driving and self.profile is not None:
+                self._bind_profile(self.profile, snap.keyboard)  # the footer's driving keys
+            elif rebind:
                 self.refresh_bindings()  # show only the scale keys this mapper has
         if not alive:
             self.engine_died(handle.error() or "the engine stopped")
@@ -300,6 +366,7 @@ class TeleopApp(App[int]):
     def engine_died(self, why: str) -> None:
         """Raise the banner: why, that the robot is not driven, where the recording is."""
         self.engine_state = self.dashboard.engine = "died"
+        self.dashboard.switching = ""
         rec = ""
         if self.last is not None and self.last.recording:
             rec = (f" Recording {self.last.recording} "
@@ -319,11 +386,100 @@ class TeleopApp(App[int]):
         self.handle.send(OperatorCommand(kind, value))
         return True
 
+    @property
+    def driving(self) -> bool:
+        """Keyboard driving is on (the engine's newest snapshot says so)."""
+        return self.last is not None and self.last.keyboard
+
     def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
-        """Hide scale keys the profile's mapper has no scale for."""
+        """Driving keys only while the keyboard drives; hide scale keys the profile's mapper
+        has no scale for, and the view swap where both views are shown."""
+        if action == "drive":
+            return self.driving
+        if action == "toggle_view" and self.dashboard.layout_name == "wide":
+            return False  # both are shown
         if action == "scale" and self.last is not None:
             return parameters[0] in dict(self.last.scales)
         return True
+
+    def action_drive(self, key: str) -> None:
+        """A driving key: to the engine's keyboard source."""
+        self.send(CommandKind.KEY, key)
+
+    def action_help(self) -> None:
+        """Every key of this profile and what it does."""
+        from console.app.screens import HelpScreen
+
+        if not isinstance(self.screen, HelpScreen):
+            self.push_screen(HelpScreen(self.key_help()))
+
+    def action_log(self) -> None:
+        """The session's full log, scrollable."""
+        from console.app.screens import LogScreen
+
+        if not isinstance(self.screen, LogScreen):
+            self.push_screen(LogScreen(self.dashboard.query_one("#log")))
+
+    def action_toggle_view(self) -> None:
+        """Swap the workspace and the log in their shared panel."""
+        self.dashboard.toggle_slot()
+
+    def key_help(self) -> list[tuple[str, str, str]]:
+        """(section, key as shown, what it does) for every binding of the active profile,
+        remapped keys included."""
+        rows = []
+        for binding in dict.fromkeys(b for bs in self._bindings.key_to_bindings.values()
+                                     for b in bs):
+            key = self._keymap.get(binding.id or "", binding.key)
+            shown = ", ".join(self.get_key_display(Binding(k, "")) for k in key.split(","))
+            name = binding.action.split("(")[0]
+            if name == "drive":
+                section, what = "keyboard driving (while on)", DRIVE_HELP[binding.key]
+            elif name == "scale":
+                section, what = "scales", (f"{binding.description} "
+                                           f"{'down' if binding.id.endswith('down') else 'up'}"
+                                           " one step")
+            else:
+                section, what = "dashboard", ACTION_HELP.get(name, binding.description)
+            rows.append((section, shown, what))
+        rows.append(("dashboard", "ctrl+p", "command palette: every action by name"))
+        return rows
+
+    def get_system_commands(self, screen: Any) -> Any:
+        """The command palette: every dashboard action, then Textual's own."""
+        from textual.app import SystemCommand
+
+        commands = [
+            ("E-stop", ACTION_HELP["estop"], self.action_estop),
+            ("Recover", ACTION_HELP["recover"], self.action_recover),
+            ("Trial: start / stop", ACTION_HELP["trial"], self.action_trial),
+            ("Profile: switch", ACTION_HELP["switch_profile"], self.action_switch_profile),
+            ("Clutch", ACTION_HELP["clutch"], self.action_clutch),
+            ("Keyboard driving", ACTION_HELP["keyboard"], self.action_keyboard),
+            ("Log", ACTION_HELP["log"], self.action_log),
+            ("Help: keys", ACTION_HELP["help"], self.action_help),
+            ("Recordings folder", "show where recordings are written",
+             self.action_recordings_folder),
+            ("Quit", ACTION_HELP["quit"], self.action_quit),
+        ]
+        for spec in self.scale_specs:
+            if self.last is not None and spec.name not in dict(self.last.scales):
+                continue
+            for direction, word in ((-1, "down"), (1, "up")):
+                commands.append((f"Scale {spec.label} {word}", f"step {spec.label} one notch "
+                                 f"{word}", lambda n=spec.name, d=direction: self.action_scale(
+                                     n, d)))
+        for title, help_text, callback in commands:
+            yield SystemCommand(title, help_text, callback)
+        for command in super().get_system_commands(screen):
+            if command.title not in ("Quit", "Keys"):
+                yield command
+
+    def action_recordings_folder(self) -> None:
+        """Say where this session records (and the folder of all recordings)."""
+        path = self.last.recording if self.last is not None and self.last.recording else ""
+        self.notify(f"recording to {path}" if path else
+                    f"not recording; recordings go to {recordings_dir()}", timeout=10)
 
     def action_estop(self) -> None:
         """E-stop: the governor latches ESTOP in its next tick."""
@@ -397,8 +553,11 @@ class TeleopApp(App[int]):
     async def _restart(self, profile: Profile) -> None:
         old, self.handle = self.handle, None
         self.engine_state = self.dashboard.engine = "starting"
+        self.dashboard.switching = profile.name
         if old is not None:
+            self._note_recording()
             await asyncio.to_thread(old.close)
+        self.dashboard.query_one(LogPanel).new_engine()
         self.profile = profile
         self.profile_source = str(profile.path or profile.name)
         self.problems = []
@@ -435,11 +594,30 @@ class TeleopApp(App[int]):
         handle, self.handle = self.handle, None
         if handle is not None:
             self.closing = handle
+            self._note_recording()
             await asyncio.to_thread(handle.close)
+
+    def _note_recording(self) -> None:
+        """Keep the closing engine's recording for the summary printed on quit."""
+        snap = self.last
+        if snap is None or not snap.recording or self.profile is None:
+            return
+        if any(r[0] == snap.recording for r in self.recordings):
+            return
+        period_s = float(self.profile.engine.get("period_s", 0.002))
+        trials = len(snap.results) + int(snap.trial_running)  # closing ends the running one
+        self.recordings.append((snap.recording, snap.ticks * period_s, trials))
+
+    def recording_summary(self) -> list[str]:
+        """One line per recording this console wrote: path, duration, trials and the
+        command that reads it."""
+        return [f"recorded {path} ({duration:.0f} s, {trials} trial{'s' * (trials != 1)}); "
+                f"read it with: teleop report {path}" for path, duration, trials in self.recordings]
 
     def on_unmount(self) -> None:
         """Never leave an engine behind."""
         if self.handle is not None:
+            self._note_recording()
             self.handle.close()
             self.handle = None
 

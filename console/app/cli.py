@@ -83,6 +83,8 @@ def run(args: argparse.Namespace) -> int:
         threading.Thread(target=_end_after_hangup, args=(app, sys.stdin.fileno()),
                          name="terminal-backstop", daemon=True).start()
     app.run()
+    for line in app.recording_summary():
+        print(f"teleop console: {line}")
     if app.problems:
         print(f"teleop console: {app.profile_source}: invalid profile; nothing was started",
               file=sys.stderr)

@@ -16,11 +16,18 @@ class ScalesView:
 
     scales: tuple[tuple[str, float], ...] = ()
     specs: tuple[ScaleSpec, ...] = ()
+    mode: str = ""
+    """The active mode (named beside a ``per_mode`` scale)."""
 
     @classmethod
     def from_snapshot(cls, snap: Snapshot) -> ScalesView:
         """The scales panel's view of ``snap``."""
-        return cls(tuple(snap.scales), tuple(snap.scale_specs))
+        return cls(tuple(snap.scales), tuple(snap.scale_specs), snap.mode)
+
+
+def _mode_prefix(view: ScalesView, spec: ScaleSpec | None) -> str:
+    """``"fine "`` before a scale whose value is the active mode's ("" otherwise)."""
+    return f"{view.mode.lower()} " if spec is not None and spec.per_mode and view.mode else ""
 
 
 def _fmt_scale(value: float) -> str:
@@ -34,9 +41,10 @@ def _key_text(key: str) -> str:
     return format_key(key)
 
 
-def render_scales(view: ScalesView) -> Text:
+def render_scales(view: ScalesView, keys: bool = True) -> Text:
     """Each scale ``label = value``; a declared ratio as ``a : b = va : vb (qa : qb)``
-    with the order written out; then the keys that edit them."""
+    with the order written out; a per-mode scale named with the active mode; then
+    (``keys``) the keys that edit them."""
     text = Text()
     scales = dict(view.scales)
     if not scales:
@@ -52,7 +60,7 @@ def render_scales(view: ScalesView) -> Text:
             continue
         in_ratio |= {a.name, b.name}
         line = Text()
-        line.append(f"{a.label} : {b.label} = ", style="dim")
+        line.append(f"{_mode_prefix(view, a)}{a.label} : {b.label} = ", style="dim")
         line.append(f"{_fmt_scale(scales[a.name])} : {_fmt_scale(scales[b.name])}",
                     style="bold")
         if a.quantity and b.quantity:
@@ -62,11 +70,12 @@ def render_scales(view: ScalesView) -> Text:
         if name in in_ratio:
             continue
         line = Text()
-        line.append(f"{specs[name].label if name in specs else name} = ", style="dim")
+        spec = specs.get(name)
+        line.append(f"{_mode_prefix(view, spec)}{spec.label if spec else name} = ", style="dim")
         line.append(_fmt_scale(value), style="bold")
         lines.append(line)
     keys = [f"{_key_text(s.key_down)} {_key_text(s.key_up)} {s.label}" for s in view.specs
-            if s.name in scales and s.key_down and s.key_up]
+            if keys and s.name in scales and s.key_down and s.key_up]
     text.append(Text("   ").join(lines))
     if keys:
         text.append("\n")

@@ -17,11 +17,19 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from rich.console import JustifyMethod
+from rich.console import Group, JustifyMethod
 from rich.table import Table
 from rich.text import Span, Text
 
-from console.types import LATCHING, GestureReading, Snapshot, SourceHealth, Status, TrialResult
+from console.types import (
+    LATCHING,
+    GestureReading,
+    LogLine,
+    Snapshot,
+    SourceHealth,
+    Status,
+    TrialResult,
+)
 
 STALE_AGE_S = 0.1
 """A source whose newest sample is older than this (s) is shown as stale (DESIGN §6)."""
@@ -61,23 +69,30 @@ class ModeView:
                    snap.profile)
 
 
-def render_mode(view: ModeView, engine: str = "running") -> Text:
+def render_mode(view: ModeView, engine: str = "running", lines: int = 3,
+                switching: str = "") -> Text:
     """Mode with latch badges beside it (reverse red: unmistakable).
 
-    ``engine`` is ``"starting"``, ``"running"`` or ``"died"`` (then an ENGINE DOWN badge).
+    A latched stop is the state: the mode is then drawn grey and "held" (never a green
+    COARSE beside a red ESTOP). ``engine`` is ``"starting"``, ``"running"`` or ``"died"``
+    (then an ENGINE DOWN badge). ``lines`` < 3 puts the trial on the first line;
+    ``switching`` names the profile a switch is starting.
     """
     text = Text()
-    text.append(f" {view.mode} ", style=MODE_STYLES.get(view.mode, "bold") + " reverse")
+    if view.latched or engine == "died":
+        text.append(f" {view.mode} held ", style="bold black on grey50")
+    else:
+        text.append(f" {view.mode} ", style=MODE_STYLES.get(view.mode, "bold") + " reverse")
     for name in view.latched:
-        text.append("  ")
+        text.append(" ")
         text.append(f" {name} ", style="bold white on red")
     if view.stale:
-        text.append("  ")
+        text.append(" ")
         text.append(" STALE_INPUT ", style="bold black on yellow")
     if engine == "died":
-        text.append("  ")
+        text.append(" ")
         text.append(" ENGINE DOWN ", style="bold white on red")
-    text.append("\n")
+    text.append(" " if lines < 3 else "\n")
     if view.trial_running:
         text.append(f"trial {view.trial} ", style="bold")
         text.append("● running", style="bold green")
@@ -88,12 +103,14 @@ def render_mode(view: ModeView, engine: str = "running") -> Text:
         text.append("no trial yet — t starts one", style="dim")
     text.append("\n")
     if view.profile:
-        text.append("profile ", style="dim")
+        text.append("profile " if lines >= 3 else "", style="dim")
         text.append(view.profile, style="bold")
-        text.append("   ")
-    text.append("keyboard driving ", style="dim")
+        text.append("   " if lines >= 3 else "  ")
+    text.append("keyboard driving " if lines >= 3 else "driving ", style="dim")
     text.append("ON" if view.keyboard else "off", style="bold yellow" if view.keyboard else "dim")
-    if engine == "starting":
+    if switching:
+        text.append(f"   switching to {switching}…", style="bold italic yellow")
+    elif engine == "starting":
         text.append("   engine starting…", style="italic yellow")
     return text
 
@@ -106,17 +123,28 @@ class GestureView:
     """The left-hand classifier's reading (None when the scheme has no gestures)."""
 
     reading: GestureReading | None = None
+    disconnected: tuple[tuple[str, str], ...] = ()
+    """Sources that are not connected: (role, why)."""
 
     @classmethod
     def from_snapshot(cls, snap: Snapshot) -> GestureView:
         """The gesture panel's view of ``snap``."""
-        return cls(snap.gesture)
+        return cls(snap.gesture, tuple((s.name, s.error) for s in snap.sources
+                                       if not s.connected))
 
 
-def render_gesture(view: GestureView, width: int = 40) -> Text:
-    """Label and name, log-likelihood against ``p0`` ("rejected" when 0), debounce bar."""
+def render_gesture(view: GestureView, width: int = 40, lines: int = 2) -> Text:
+    """Label and name, log-likelihood against ``p0`` ("rejected" when 0), debounce bar
+    (``lines`` 1: the label and the count only). No reading while a source is not
+    connected says which and why."""
     g = view.reading
     text = Text()
+    if g is None and view.disconnected:
+        role, why = view.disconnected[0]
+        text.append(f"no gesture: {role} disconnected", style="bold red")
+        if why:
+            text.append(f" — {why}", style="red")
+        return text
     if g is None:
         text.append("no gesture source in this profile", style="dim")
         return text
@@ -131,16 +159,20 @@ def render_gesture(view: GestureView, width: int = 40) -> Text:
         text.append(f"{g.label} ", style="bold")
         text.append(g.name or "?", style="bold cyan")
         text.append(f"   LL {g.log_likelihood:.1f} ≥ p0 {g.p0:.1f} nats")
-    text.append("\n")
     n = max(1, g.debounce_frames)
     held = min(g.debounce, n)
+    acts = g.label != 0 and g.debounce >= n
+    if lines < 2:
+        text.append(f"   debounce {held}/{n}" + (" acts" if acts else ""),
+                    style="bold green" if acts else "dim")
+        return text
+    text.append("\n")
     cells = max(1, min(n, width - 22))
     filled = round(cells * held / n)
-    acts = g.label != 0 and g.debounce >= n
     text.append("debounce ")
     text.append("■" * filled, style="bold green" if acts else "green")
     text.append("□" * (cells - filled), style="dim")
-    text.append(f" {g.debounce}/{n}")
+    text.append(f" {held}/{n}")
     if acts:
         text.append(" acts", style="bold green")
     return text
@@ -164,6 +196,8 @@ class ForcesView:
     f_max_n: float = 70.0
     feedback: tuple[tuple[str, tuple[int, ...]], ...] = ()
     """With two sinks or more: each sink's output by role (Hz, rounded)."""
+    peak: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)  # (4,)
+    """The largest |Fx|, |Fy|, |Fz|, |F| of the last 2 s (N; the engine's, every tick)."""
 
     @classmethod
     def from_snapshot(cls, snap: Snapshot) -> ForcesView:
@@ -171,15 +205,22 @@ class ForcesView:
         sinks = tuple((r, tuple(round(v) for v in hz)) for r, hz in snap.feedback)
         return cls(tuple(round(f, 1) for f in snap.force),
                    tuple(round(v) for v in snap.vibration_hz),
-                   snap.f_threshold_n, snap.f_max_n, sinks if len(sinks) > 1 else ())
+                   snap.f_threshold_n, snap.f_max_n, sinks if len(sinks) > 1 else (),
+                   tuple(round(p, 1) for p in snap.force_peak))
 
 
-def force_bar(value: float, f_threshold: float, f_max: float, cells: int) -> Text:
+def _level_style(mag: float, f_threshold: float, f_max: float) -> str:
+    return "red" if mag >= f_max else "yellow" if mag >= f_threshold else "green"
+
+
+def force_bar(value: float, f_threshold: float, f_max: float, cells: int,
+              peak: float = 0.0) -> Text:
     """One bar of ``cells`` characters for |value| on ``[0, 1.2 f_max]`` N.
 
     The gate column (``f_threshold``) is drawn ``╎`` and the stop column (``f_max``) ``┃``
     where the bar does not cover them; the fill is green below the gate, yellow from the
-    gate and red from the stop.
+    gate and red from the stop. ``peak`` (N, held) is a ``▌`` in its level's colour at the
+    last column it reaches, when the bar does not cover it.
     """
     cells = max(4, cells)
     full = 1.2 * f_max
@@ -187,12 +228,17 @@ def force_bar(value: float, f_threshold: float, f_max: float, cells: int) -> Tex
     filled = min(cells, round(cells * mag / full))
     gate_col = min(cells - 1, int(cells * f_threshold / full))
     stop_col = min(cells - 1, int(cells * f_max / full))
-    color = "red" if mag >= f_max else "yellow" if mag >= f_threshold else "green"
+    color = _level_style(mag, f_threshold, f_max)
     track = ["█"] * filled + ["·"] * (cells - filled)
     marks = {col: style for col, ch, style in ((gate_col, "╎", "bold yellow"),
                                                 (stop_col, "┃", "bold red")) if col >= filled}
     track[gate_col] = "╎" if gate_col in marks else track[gate_col]
     track[stop_col] = "┃" if stop_col in marks else track[stop_col]
+    peak = abs(peak) if math.isfinite(peak) else full
+    peak_col = min(cells - 1, max(0, round(cells * peak / full) - 1))
+    if peak > 0 and peak_col >= filled:
+        track[peak_col] = "▌"
+        marks[peak_col] = "bold " + _level_style(peak, f_threshold, f_max)
     spans = [Span(0, filled, color)] if filled else []
     start = filled
     for col in sorted(marks):  # dim track between the marks, marks in their own style
@@ -205,19 +251,24 @@ def force_bar(value: float, f_threshold: float, f_max: float, cells: int) -> Tex
     return Text("".join(track), spans=spans)
 
 
-def render_forces(view: ForcesView, width: int = 40) -> Text:
-    """Fx, Fy, Fz and |F| bars with the gate and stop marked, then the vibration line."""
+def render_forces(view: ForcesView, width: int = 40, vibration: bool = True) -> Text:
+    """Fx, Fy, Fz and |F| bars with the gate, the stop and the 2 s peak marked, the legend
+    with |F|'s peak, then (``vibration``) the vibration line."""
     fx, fy, fz = view.force
     norm = math.sqrt(fx * fx + fy * fy + fz * fz)
     cells = max(8, width - 14)
     text = Text()
-    for label, value in (("Fx", fx), ("Fy", fy), ("Fz", fz), ("|F|", norm)):
+    for i, (label, value) in enumerate((("Fx", fx), ("Fy", fy), ("Fz", fz), ("|F|", norm))):
         text.append(f"{label:<3} ", style="bold")
         text.append(f"{value:+6.1f} N " if label != "|F|" else f"{value:6.1f} N ")
-        text.append(force_bar(value, view.f_threshold_n, view.f_max_n, cells))
+        text.append(force_bar(value, view.f_threshold_n, view.f_max_n, cells, view.peak[i]))
         text.append("\n")
-    text.append(f"╎ gate {view.f_threshold_n:g} N  ", style="yellow")
-    text.append(f"┃ stop {view.f_max_n:g} N", style="red")
+    text.append(f"╎ gate {view.f_threshold_n:g} N ", style="yellow")
+    text.append(f"┃ stop {view.f_max_n:g} N ", style="red")
+    text.append(f"▌ peak {view.peak[3]:.1f} N",
+                style=_level_style(view.peak[3], view.f_threshold_n, view.f_max_n))
+    if not vibration:
+        return text
     text.append("\n")
     for i, (role, (vx, vy, vz)) in enumerate(view.feedback or (("", view.vibration_hz),)):
         text.append(("\n" if i else "") + (f"{role} " if role else "vibration "), style="dim")
@@ -259,39 +310,33 @@ def _code_style(name: str) -> str:
 
 
 def render_safety(view: SafetyView, lines: int = 6, width: int = 60) -> Text:
-    """Status code and message, other active codes, then as many events as fit.
+    """Status code and its full reason (wrapped, never cut: the cause of a stop), other
+    active codes and latches, then as many of the newest events as fit.
 
-    Every line is cut to ``width`` (ellipsis) so that the history keeps its length.
+    The other lines are cut to ``width`` (ellipsis) so that the history keeps its length;
+    the log panel has them in full.
     """
-    text = _safety_lines(view, lines)
-    out = list(text.split("\n"))
-    for line in out:
-        line.truncate(max(8, width), overflow="ellipsis")
-    return Text("\n").join(out)
-
-
-def _safety_lines(view: SafetyView, lines: int) -> Text:
-    text = Text()
-    text.append(f" {view.code} ", style=_code_style(view.code))
+    width = max(8, width)
+    head = Text()
+    head.append(f" {view.code} ", style=_code_style(view.code))
     if view.message:
-        text.append(f" {view.message}")
+        head.append(f" {view.message}")
+    rest: list[Text] = []
     if view.active:
-        text.append("\nalso: ", style="dim")
-        text.append(", ".join(view.active), style="yellow")
+        rest.append(Text.assemble(("also: ", "dim"), (", ".join(view.active), "yellow")))
     if view.latched:
-        text.append("\nlatched: ", style="dim")
-        text.append(", ".join(view.latched), style="bold red")
-        text.append("  (r recovers)", style="dim")
-    used = 1 + bool(view.active) + bool(view.latched)
+        rest.append(Text.assemble(("latched: ", "dim"), (", ".join(view.latched), "bold red"),
+                                  ("  (r recovers)", "dim")))
+    used = -(-head.cell_len // width) + len(rest)
     room = max(0, lines - used)
-    events = view.events[-room:] if room else ()
     if not view.events and room:
-        text.append("\nno events yet", style="dim")
-    for event in events:
-        text.append("\n")
-        text.append(event, style="red" if any(c in event for c in ("ESTOP", "FORCE_STOP",
-                                                                   "PLUGIN_FAULT")) else "")
-    return text
+        rest.append(Text("no events yet", style="dim"))
+    for event in view.events[-room:] if room else ():
+        rest.append(Text(event, style="red" if any(c in event for c in (
+            "ESTOP", "FORCE_STOP", "PLUGIN_FAULT")) else ""))
+    for line in rest:
+        line.truncate(width, overflow="ellipsis")
+    return Text("\n").join([head, *rest])
 
 
 # ----------------------------------------------------------------------- scoreboard
@@ -344,7 +389,8 @@ def score_rows(results: Sequence[tuple[str, TrialResult]]) -> tuple[ScoreRow, ..
         counts[label] = counts.get(label, 0) + 1
         rows.append(ScoreRow(label, counts[label], r.touch_violations,
                              "Out" if r.boundary_violation else "In",
-                             format_mmss(r.total_time_s), i == best, r.success))
+                             "stopped" if r.total_time_s is None else format_mmss(r.total_time_s),
+                             i == best, r.success))
     return tuple(rows)
 
 
@@ -354,26 +400,48 @@ class ScoreboardView:
 
     rows: tuple[ScoreRow, ...] = ()
     running: int = 0  # trial number in progress (0 = none)
+    scale: str = "ratio"
+    """The first column's header (``scale_header``)."""
 
     @classmethod
     def from_snapshot(cls, snap: Snapshot) -> ScoreboardView:
         """The scoreboard's view of ``snap``."""
-        return cls(score_rows(snap.results), snap.trial if snap.trial_running else 0)
+        return cls(score_rows(snap.results), snap.trial if snap.trial_running else 0,
+                   scale_header(snap.scale_specs))
 
 
-def render_scoreboard(view: ScoreboardView, lines: int = 8) -> Table:
+def scale_header(specs: Sequence[Any]) -> str:
+    """``ratio <label>:<label>`` for the mapper's first declared ratio (in its declared
+    order: what its trials' labels are), else ``ratio`` (Table 6's word for the scale)."""
+    labels = {s.name: s.label for s in specs}
+    for s in specs:
+        if s.ratio_with in labels:
+            return f"ratio {s.label}:{labels[s.ratio_with]}"
+    return "ratio"
+
+
+SCORE_LEGEND = "* best: fewest violations, fastest"
+"""What the scoreboard's mark means (its last line when there is room, and the help)."""
+
+
+def render_scoreboard(view: ScoreboardView, lines: int = 8, legend: bool = False,
+                      width: int = 80) -> Table | Group:
     """The paper's Table 6 columns: ratio, trial, touch, boundary, time; best marked ``*``.
 
     When there are more trials than ``lines`` − 1 rows, the newest are shown (the best is
-    always kept).
+    always kept). ``legend`` adds :data:`SCORE_LEGEND` as the last line. Below 44 cells
+    the headers are short (``#``, ``bound``).
     """
     table = Table(expand=False, box=None, padding=(0, 1), show_edge=False,
                   header_style="bold dim")
+    short = width < 44
     columns: tuple[tuple[str, JustifyMethod], ...] = (
-        ("ratio", "left"), ("trial", "right"), ("touch", "right"), ("boundary", "center"),
-        ("time", "right"), ("", "left"))
+        (view.scale, "left"), ("#" if short else "trial", "right"), ("touch", "right"),
+        ("bound" if short else "boundary", "center"), ("time", "right"), ("", "left"))
     for name, justify in columns:
         table.add_column(name, justify=justify, no_wrap=True)
+    if legend:
+        lines -= 1
     rows = list(view.rows)
     room = max(1, lines - 1 - (1 if view.running else 0))
     if len(rows) > room:
@@ -389,6 +457,8 @@ def render_scoreboard(view: ScoreboardView, lines: int = 8) -> Table:
         table.add_row("", str(view.running), "", "", Text("running", style="green"), "")
     if not view.rows and not view.running:
         table.add_row(Text("no trials yet", style="dim"), "", "", "", "", "")
+    if legend:
+        return Group(table, Text(SCORE_LEGEND, style="dim", no_wrap=True, overflow="ellipsis"))
     return table
 
 
@@ -437,15 +507,19 @@ def format_bytes(n: int) -> str:
     return f"{size:.1f} GB"
 
 
-def render_status(view: StatusView, width: int = 50) -> Text:
+def render_status(view: StatusView, width: int = 50, compact: bool = False) -> Text:
     """One row per source (red when disconnected or stale; the samples the engine
-    rejected after its link), engine timing, recording."""
+    rejected after its link), engine timing, recording. A source's error that its row
+    cannot hold follows the rows in full (wrapped). ``compact``: no header, short rows."""
     text = Text()
     rejected = dict(view.rejected)
-    text.append(f"{'source':<10}{'rate':>7}{'age':>9}{'drops':>7}  link\n", style="bold dim")
+    if not compact:
+        text.append(f"{'source':<10}{'rate':>7}{'age':>9}{'drops':>7}  link\n",
+                    style="bold dim")
     if not view.sources:
         text.append("no sources yet\n", style="dim")
     names = dict(view.names)
+    errors: list[Text] = []
     for s in view.sources:
         bad = source_is_bad(s)
         age = f"{s.age_s * 1000:.0f} ms" if math.isfinite(s.age_s) else "never"
@@ -460,13 +534,19 @@ def render_status(view: StatusView, width: int = 50) -> Text:
             link = f"{link}: {s.error}"
         elif s.note:
             link = f"{link} · {s.note}"
-        row = Text(f"{s.name[:9]:<10}{s.rate_hz:>4.0f} Hz{age:>9}{s.drops:>7}  {link}",
-                   style="bold white on red" if bad else "")
+        cols = (f"{s.name[:9]:<10}{s.rate_hz:>4.0f} Hz{age:>9}{s.drops:>7}  " if not compact
+                else f"{s.name[:9]:<10}{s.rate_hz:>3.0f} Hz {age:>6} ")
+        row = Text(cols + link, style="bold white on red" if bad else "")
+        if s.error and row.cell_len > max(width, 20):
+            errors.append(Text(f"{s.name}: {s.error}", style="bold red"))
         row.truncate(max(width, 20), overflow="ellipsis")
         text.append(row)
         text.append("\n")
+    for line in errors:
+        text.append(line)
+        text.append("\n")
     pct = 100.0 * view.deadline_misses / view.ticks if view.ticks else 0.0
-    text.append("engine ", style="dim")
+    text.append("" if compact else "engine ", style="dim")
     text.append(f"p99 {view.tick_p99_us:.0f} µs  missed {view.deadline_misses}/{view.ticks}"
                 f" ({pct:.2f} %)", style="bold red" if pct > 1.0 else "")
     text.append("\n")
@@ -681,3 +761,52 @@ def render_workspace(view: WorkspaceView | None, extent: Extent, width: int, hei
                   f"z {lo[2]:.2f}…{hi[2]:.2f} m", style="dim")
     legend.truncate(width)
     return Text("\n").join([*lines, legend])
+
+
+# ------------------------------------------------------------------------------ log
+
+
+ORIGIN_STYLES = {"key": "bold cyan", "gesture": "bold magenta", "governor": "bold red",
+                 "engine": "bold blue", "device": "bold yellow", "recording": "bold green"}
+"""How each log origin (``console.types.LOG_ORIGINS``) is marked."""
+
+
+def format_session_time(t_s: float) -> str:
+    """``m:ss.s`` of session time (s)."""
+    t = max(0.0, t_s) if math.isfinite(t_s) else 0.0
+    minutes, seconds = divmod(round(t, 1), 60.0)
+    return f"{int(minutes)}:{seconds:04.1f}"
+
+
+def log_text(line: LogLine) -> Text:
+    """One log line: session time, origin, the full message."""
+    text = Text(f"{format_session_time(line.t_s):>7} ", style="dim")
+    text.append(f"{line.origin:<9} ", style=ORIGIN_STYLES.get(line.origin, "bold"))
+    text.append(line.text, style="red" if line.origin == "governor" and any(
+        c in line.text for c in ("ESTOP", "FORCE_STOP")) or "PLUGIN_FAULT" in line.text else "")
+    return text
+
+
+LOG_INDENT = 18
+"""Cells before a log line's message (time and origin)."""
+
+
+def render_log(lines: Sequence[LogLine], width: int = 60, height: int = 8) -> Text:
+    """The newest lines that fit ``height`` rows of ``width`` cells, each in full: a line
+    longer than the width wraps onto the next rows under its message."""
+    from rich.console import Console
+
+    width = max(LOG_INDENT + 8, width)
+    if not lines:
+        return Text("no events yet", style="dim")
+    console = Console(width=width, color_system=None, legacy_windows=False)
+    rows: list[Text] = []
+    for line in reversed(lines):
+        text = log_text(line)
+        head, message = text[:LOG_INDENT], text[LOG_INDENT:]
+        wrapped = list(message.wrap(console, width - LOG_INDENT, overflow="fold"))
+        parts = [head + wrapped[0]] + [Text(" " * LOG_INDENT) + w for w in wrapped[1:]]
+        if rows and len(rows) + len(parts) > height:
+            break  # whole lines only, but always the newest
+        rows[:0] = parts
+    return Text("\n").join(rows[-height:])

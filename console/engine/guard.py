@@ -235,14 +235,14 @@ class Guarded:
         try:
             new = float(new)
         except (TypeError, ValueError):
-            self.events.append(f"scale: {new!r} is not a number")
+            self.events.append(f"scale: {new!r} is not a number", "key")
             return
         who = self._name(self.mapper)
         before = signals_seen()
         try:
             self.mapper.set_scale(name, new)
         except ValueError as exc:  # the documented refusal: the operator is told why
-            self.events.append(f"scale: {exc}")
+            self.events.append(f"scale: {exc}", "key")
             return
         except BaseException as exc:
             if is_shutdown(exc, before):
@@ -256,7 +256,7 @@ class Guarded:
         for role, ep in self.validity.close_due(now_ns):
             self._reanchor = True
             self.events.append(f"input {role} valid again after {ep.rejected} rejected "
-                               f"sample{'s' * (ep.rejected != 1)}: re-anchored")
+                               f"sample{'s' * (ep.rejected != 1)}: re-anchored", "device")
             self._log_event("input_valid", {"source": role, "rejected": ep.rejected,
                                             "invalid_s": (now_ns - ep.start_ns) * 1e-9})
 
@@ -279,7 +279,7 @@ class Guarded:
                 mapper = self._make("mapper", PluginSpec(
                     "passthrough", self._defaults("mapper", "passthrough")), "keyboard")
             except ConsoleError as exc:
-                self.events.append(f"keyboard driving: {exc}")
+                self.events.append(f"keyboard driving: {exc}", "key")
                 return
             self._who[id(src)] = self._input_names["keyboard"] = label("input", "keyboard", src)
             self._who[id(mapper)] = label("mapper", "keyboard", mapper)
@@ -289,7 +289,7 @@ class Guarded:
         assert self.state is not None
         mapper = self._kb[1] if on and self._kb else self.mapper
         self._call(self._name(mapper), mapper.reset, self.state)
-        self.events.append(f"keyboard driving {'on' if on else 'off'}")
+        self.events.append(f"keyboard driving {'on' if on else 'off'}", "key")
 
     def _defaults(self, kind: str, name: str) -> dict[str, Any]:
         return {o.name: o.default for o in self.registry.get(kind, name).options}

@@ -58,6 +58,7 @@ class Outputs:
     trial_running: bool
     results: list[Any]
     events: Any
+    peaks: Any
     record_path: Any
     recorder: Any
     keyboard: bool
@@ -109,6 +110,7 @@ class Outputs:
             scales=tuple(self._scales().items()),
             scale_specs=tuple(type(self.mapper).scale_specs),
             force=_vec3(st.force), torque=_vec3(st.torque),
+            force_peak=self.peaks.peaks(),
             vibration_hz=self.vibration, feedback=tuple(self.feedback.items()),
             eef=_vec3(st.position),
             target=cmd_target,
@@ -121,7 +123,7 @@ class Outputs:
             tick_p99_us=self._recent_p99(), deadline_misses=self.deadline_misses,
             recent_misses=tuple(self.misses),
             ticks=self.ticks, trial=self.trial, trial_running=self.trial_running,
-            results=tuple(self.results), events=tuple(self.events),
+            results=tuple(self.results), events=tuple(self.events), log=self.events.lines(),
             recording=str(self.record_path or ""),
             recording_bytes=int(getattr(self.recorder, "bytes_written", 0) or 0),
             profile=self.profile.name, keyboard=self.keyboard, workspace=self._workspace,

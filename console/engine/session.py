@@ -29,6 +29,7 @@ except ImportError:  # pragma: no cover - not Linux
     RUSAGE_THREAD = None  # type: ignore[misc, assignment]
 
 from console.engine.commands import CommandKind, OperatorCommand
+from console.engine.eventlog import EventLog
 from console.engine.guard import (
     Guarded,
     SignalMark,
@@ -41,6 +42,7 @@ from console.engine.guard import (
 )
 from console.engine.loop import Loop
 from console.engine.outputs import RING, Outputs
+from console.engine.peaks import PeakHold
 from console.engine.realtime import IdleLatencyRequest
 from console.engine.sinks import log_other_sinks
 from console.engine.validity import Validity
@@ -176,7 +178,11 @@ class Session(Guarded, Outputs, Loop):
         self.trial = 0
         self.trial_running = False
         self.results: list[tuple[str, TrialResult]] = []
-        self.events: collections.deque[str] = collections.deque(maxlen=12)
+        self.t0_ns: int | None = None
+        """Engine time of the first tick (session time 0 of the log)."""
+        self.events = EventLog(self._session_s)
+        self.peaks = PeakHold()
+        """|F| peaks of the last 2 s (``Snapshot.force_peak``)."""
         self.safety_events: collections.Counter[str] = collections.Counter()
         self.tick_ns = np.zeros(RING, dtype=np.int64)
         self.deadline_misses = 0
@@ -196,6 +202,7 @@ class Session(Guarded, Outputs, Loop):
                                            "_feed", "_record"), strict=True):
                 setattr(self, attr, self._timed(name, getattr(self, attr)))
         self._stale = True
+        self._events_origin = "device"  # where this tick's mode events came from
         self._gripper_out = 0.0
         self._p99_at = 0
         self._p99_us = 0.0
@@ -419,11 +426,16 @@ class Session(Guarded, Outputs, Loop):
         except (OSError, TypeError, ValueError, IndexError):
             return 0.0
 
+    def _session_s(self) -> float:
+        """Session time (s since the first tick; 0 before it)."""
+        return 0.0 if self.t0_ns is None else max(0, self.now_ns - self.t0_ns) * 1e-9
+
     def _fault(self, reason: str) -> None:
         """Latch PLUGIN_FAULT: the first fault is one event line and one recorded event."""
         assert self.governor is not None
         if Status.PLUGIN_FAULT not in self.governor.latched:
-            self.events.append(f"PLUGIN_FAULT: {reason}")
+            origin = "recording" if reason.startswith("recording") else "engine"
+            self.events.append(f"PLUGIN_FAULT: {reason}", origin)
             self._fault_said = True  # (``_count_safety`` adds no second line)
             self._log_event("plugin_fault", {"reason": reason})
         self.governor.latch(Status.PLUGIN_FAULT, reason)
@@ -438,6 +450,8 @@ class Session(Guarded, Outputs, Loop):
         if wd.pending:
             drain_events(self)
         self.now_ns = now_ns
+        if self.t0_ns is None:
+            self.t0_ns = now_ns
         state, dt = self.state, self.period_s
         wd.stage = "inputs"
         events, age, problem = self._inputs(now_ns, state)
@@ -449,6 +463,7 @@ class Session(Guarded, Outputs, Loop):
         governed = self._govern(cmd, gripper, state, dt_s or dt, age, problem)
         wd.stage = "backend"
         new_state = self._robot(governed, state, dt)
+        self.peaks.add(now_ns, new_state.force)
         wd.stage = "task"
         self._feed(new_state, events)
         wd.stage = "record"
@@ -500,14 +515,17 @@ class Session(Guarded, Outputs, Loop):
                 continue
             if self.recorder is not None:  # with its gesture and truth
                 self.recorder.log_sample(sample, now_ns)
-            events.extend(sample.events)
+            if sample.events:
+                events.extend(sample.events)
+                self._events_origin = ("key" if role == "keyboard" else "gesture"
+                                       if sample.gesture is not None else "device")
             self._judge(role, src, sample, now_ns)
         self._close_episodes(now_ns)
         return events, self._input_age(now_ns, sources), self.validity.problem()
 
     def _fsm(self, events: list[ModeEvent], now_ns: int, age: float, state: RobotState) -> None:
         """The mode FSM takes the events; a source that is fresh again re-anchors."""
-        self._apply_events(events, now_ns)
+        self._apply_events(events, now_ns, self._events_origin)
         stale = not math.isfinite(age) or age > self.profile.safety.input_timeout_s
         if (self._stale and not stale) or self._reanchor:  # reacquired, or valid again
             mapper = self._kb[1] if (self.keyboard and self._kb) else self.mapper
@@ -599,12 +617,13 @@ class Session(Guarded, Outputs, Loop):
                 age = max(age, (now_ns - sample.t_ns) * 1e-9)
         return age if motion else 0.0
 
-    def _apply_events(self, events: list[ModeEvent], now_ns: int) -> None:
+    def _apply_events(self, events: list[ModeEvent], now_ns: int, origin: str = "key") -> None:
+        """Mode events from ``origin`` (a ``LOG_ORIGINS`` name) into the FSM."""
         for ev in events:
             tr = self.fsm.handle(ev, now_ns)
             if tr is None:
                 continue
-            self.events.append(f"{tr.event.value}: {tr.old.value} → {tr.new.value}")
+            self.events.append(f"{tr.event.value}: {tr.old.value} → {tr.new.value}", origin)
             if self.recorder is not None:
                 self.recorder.log("/mode", now_ns, {"event": tr.event.value, "from": tr.old.value,
                                                     "to": tr.new.value,
@@ -624,7 +643,7 @@ class Session(Guarded, Outputs, Loop):
                 self._fault_said = False
                 continue
             self.events.append(f"{code.name}: {self.safety.message}" if code is self.safety.code
-                               else code.name)
+                               else code.name, "governor")
         if self.recorder is not None:
             self.recorder.log("/safety", now_ns, {
                 "code": self.safety.code.name, "active": sorted(c.name for c in active),
@@ -660,10 +679,15 @@ class Session(Guarded, Outputs, Loop):
         self._fault_said = False
         self._hang_returned = ""
         self._call(self._name(self.mapper), self.mapper.reset, self.state)
-        self.events.append("recover: latches cleared; robot held until new motion")
+        self.events.append("recover: latches cleared; robot held until new motion", "key")
 
     def _toggle_trial(self, _: Any) -> None:
-        self.stop_trial() if self.trial_running else self.start_trial()
+        if self.trial_running:
+            self.stop_trial()
+            self.events.append(f"trial {self.trial} stopped by the operator", "key")
+        else:
+            self.start_trial()
+            self.events.append(f"trial {self.trial} started", "key")
 
     def _clutch(self, _: Any) -> None:
         self._apply_events([ModeEvent.CLUTCH], self.now_ns)
@@ -687,10 +711,11 @@ class Session(Guarded, Outputs, Loop):
             try:
                 self.apply(cmd)
             except ConsoleError as exc:
-                self.events.append(str(exc))
+                self.events.append(str(exc), "key")
             applied = True
         if self.task_done and self.trial_running:
             self.stop_trial()
+            self.events.append(f"trial {self.trial} done: the task is complete", "engine")
         return applied
 
     # ------------------------------------------------------------------ loops

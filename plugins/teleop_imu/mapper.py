@@ -96,9 +96,9 @@ class CwrMapper(Mapper):
     description = "IMU-CWR: floating-frame spatial twist of a unit skeleton, rescaled eps_a:eps_l"
     scale_specs = (
         ScaleSpec("eps_a", "eps_a", "angular", key_down="left_square_bracket",
-                  key_up="right_square_bracket", ratio_with="eps_l", **EPS_KEYS),
+                  key_up="right_square_bracket", ratio_with="eps_l", per_mode=True, **EPS_KEYS),
         ScaleSpec("eps_l", "eps_l", "linear", key_down="left_curly_bracket",
-                  key_up="right_curly_bracket", **EPS_KEYS),
+                  key_up="right_curly_bracket", per_mode=True, **EPS_KEYS),
     )
     options = (
         Option("eps_a", "float", 5.0, "angular scale, COARSE preset (1)", min=0.0, max=20.0),

@@ -1,6 +1,7 @@
 """The ``keyboard`` source: console key presses -> EEF twist (kind ``eef``).
 
-A motion key sets the linear velocity along one axis of B for ``hold_s`` after the
+A motion key (arrows: the top view's screen directions, x→ y↑; page up / down: z) sets
+the linear velocity along one axis of B for ``hold_s`` after the
 press (terminals repeat a held key at ~30 Hz, so holding a key moves steadily and
 releasing it stops within ``hold_s``). ``g`` toggles the gripper, ``enter`` sends START.
 """
@@ -12,10 +13,12 @@ import numpy as np
 from console import InputSource, ModeEvent, Option, Sample, SampleBounds, SourceHealth
 
 KEYS = {
-    "up": (3, +1.0), "down": (3, -1.0),          # ±x (forward / back)
-    "left": (4, +1.0), "right": (4, -1.0),       # ±y (left / right)
-    "pageup": (5, +1.0), "pagedown": (5, -1.0),  # ±z (up / down)
+    "right": (3, +1.0), "left": (3, -1.0),       # ±x: right / left on the top view (x→)
+    "up": (4, +1.0), "down": (4, -1.0),          # ±y: up / down on the top view (y↑)
+    "pageup": (5, +1.0), "pagedown": (5, -1.0),  # ±z: up / down on the side view (z↑)
 }
+"""Key -> (twist index, sign): the arrows move the TCP in the screen directions of the
+dashboard's top view (x to the right, y up), page up / down along z."""
 
 
 class KeyboardSource(InputSource):

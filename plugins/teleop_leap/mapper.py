@@ -82,7 +82,7 @@ class IncrementalMapper(Mapper):
     description = "Leap right-hand incremental position mapping (r = r0 + s R_BL (P − P0))"
     scale_specs = (
         ScaleSpec("s", "s", "position", ladder=S_LADDER, min=S_LADDER[0], max=S_LADDER[-1],
-                  key_down="minus", key_up="equals_sign"),
+                  key_down="minus", key_up="equals_sign", per_mode=True),
     )
     options = (
         Option("source", "str", "", "role of the hands source (empty = the first 'hands' "

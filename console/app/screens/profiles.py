@@ -8,14 +8,15 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Vertical
 from textual.screen import ModalScreen
-from textual.widgets import Label, OptionList
+from textual.widgets import Footer, Label, OptionList
 from textual.widgets.option_list import Option
 
 
 class ProfileListScreen(ModalScreen["Path | None"]):
     """Pick one of ``profiles`` (``(name, path)`` pairs); ``escape`` cancels (None)."""
 
-    BINDINGS = [Binding("escape", "cancel", "Cancel", id="profiles_cancel")]
+    BINDINGS = [Binding("escape", "cancel", "Cancel", id="profiles_cancel"),
+                Binding("enter", "pick", "Pick", id="profiles_pick", show=True)]
 
     def __init__(self, profiles: list[tuple[str, Path]], current: str = "") -> None:
         super().__init__(classes="profiles")
@@ -31,6 +32,7 @@ class ProfileListScreen(ModalScreen["Path | None"]):
             options = [Option(f"{'● ' if name == self.current else '  '}{name}   {path}",
                               id=str(i)) for i, (name, path) in enumerate(self.profiles)]
             yield OptionList(*options, id="profile-list")
+        yield Footer()
 
     def on_mount(self) -> None:
         """Focus the list on the current profile."""
@@ -48,3 +50,9 @@ class ProfileListScreen(ModalScreen["Path | None"]):
     def action_cancel(self) -> None:
         """Keep the current profile."""
         self.dismiss(None)
+
+    def action_pick(self) -> None:
+        """Pick the highlighted profile."""
+        highlighted = self.query_one(OptionList).highlighted
+        if highlighted is not None and self.profiles:
+            self.dismiss(self.profiles[highlighted][1])

@@ -6,6 +6,7 @@ from console.app.widgets.panels import (
     Banner,
     ForcesPanel,
     GesturePanel,
+    LogPanel,
     ModePanel,
     Panel,
     SafetyPanel,
@@ -16,6 +17,6 @@ from console.app.widgets.panels import (
 )
 
 __all__ = [
-    "Banner", "ForcesPanel", "GesturePanel", "ModePanel", "Panel", "SafetyPanel", "ScalesPanel",
-    "ScoreboardPanel", "StatusPanel", "WorkspacePanel",
+    "Banner", "ForcesPanel", "GesturePanel", "LogPanel", "ModePanel", "Panel", "SafetyPanel",
+    "ScalesPanel", "ScoreboardPanel", "StatusPanel", "WorkspacePanel",
 ]

@@ -9,6 +9,7 @@ engine: they only draw.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import ClassVar
 
 from rich.console import RenderableType
@@ -16,7 +17,7 @@ from textual.reactive import reactive
 from textual.widget import Widget
 
 from console.app import views
-from console.types import Snapshot
+from console.types import LogLine, Snapshot
 
 
 class Panel(Widget):
@@ -56,9 +57,14 @@ class ModePanel(Panel):
     engine: reactive[str] = reactive("starting")
     """Engine state: ``"starting"``, ``"running"`` or ``"died"``."""
 
+    switching: reactive[str] = reactive("")
+    """The profile a switch is starting ("" when none)."""
+
     def render(self) -> RenderableType:
-        """The mode line, the trial line and the keyboard-driving line."""
-        return views.render_mode(self.view, self.engine)
+        """The mode line, the trial line and the keyboard-driving line (two lines when the
+        panel has only two)."""
+        return views.render_mode(self.view, self.engine, self.content_size.height or 3,
+                                 self.switching)
 
 
 class GesturePanel(Panel):
@@ -72,7 +78,8 @@ class GesturePanel(Panel):
 
     def render(self) -> RenderableType:
         """Label line and debounce bar."""
-        return views.render_gesture(self.view, self.content_size.width or 40)
+        size = self.content_size
+        return views.render_gesture(self.view, size.width or 40, size.height or 2)
 
 
 class ScalesPanel(Panel):
@@ -86,7 +93,7 @@ class ScalesPanel(Panel):
 
     def render(self) -> RenderableType:
         """``eps_a : eps_l`` (order written out) and/or ``s``."""
-        return views.render_scales(self.view)
+        return views.render_scales(self.view, keys=(self.content_size.height or 2) > 1)
 
 
 class ForcesPanel(Panel):
@@ -104,8 +111,9 @@ class ForcesPanel(Panel):
             self.styles.height = 8 + max(0, len(new.feedback) - 1)
 
     def render(self) -> RenderableType:
-        """Four bars, the threshold legend and the vibration line."""
-        return views.render_forces(self.view, self.content_size.width or 40)
+        """Four bars, the threshold legend and (when there is room) the vibration line."""
+        size = self.content_size
+        return views.render_forces(self.view, size.width or 40, (size.height or 6) > 5)
 
 
 class SafetyPanel(Panel):
@@ -134,7 +142,9 @@ class ScoreboardPanel(Panel):
 
     def render(self) -> RenderableType:
         """A table with the newest trials that fit (the best always kept)."""
-        return views.render_scoreboard(self.view, self.content_size.height or 8)
+        size = self.content_size
+        return views.render_scoreboard(self.view, size.height or 8, legend=True,
+                                       width=size.width or 80)
 
 
 class StatusPanel(Panel):
@@ -149,7 +159,9 @@ class StatusPanel(Panel):
 
     def render(self) -> RenderableType:
         """Source rows (red when bad), the engine line and the recording line."""
-        return views.render_status(self.view, self.content_size.width or 50)
+        size = self.content_size
+        return views.render_status(self.view, size.width or 50,
+                                   compact=self.has_class("-compact"))
 
 
 class WorkspacePanel(Panel):
@@ -170,6 +182,49 @@ class WorkspacePanel(Panel):
         size = self.content_size
         return views.render_workspace(self.view, self.extent, size.width or 40,
                                       size.height or 8)
+
+
+class LogPanel(Widget):
+    """``#log``: the session's log, newest last: session time, origin, the full message.
+
+    The dashboard appends the new lines of each snapshot (``Snapshot.log``) to
+    :attr:`lines`; the full-screen log (``l``) scrolls all of them.
+    """
+
+    lines: reactive[tuple[LogLine, ...]] = reactive(tuple)
+    """Every log line of the session so far (the newest ``MAX_LINES``)."""
+
+    MAX_LINES: ClassVar[int] = 5000
+
+    def __init__(self, *, id: str | None = None, classes: str | None = None) -> None:
+        super().__init__(id=id, classes=classes)
+        self.border_title = "log"
+        self._offset = 0
+
+    def take(self, log: tuple[LogLine, ...]) -> None:
+        """Add the lines of ``log`` not seen yet; a line rewritten in place (same number)
+        replaces its old text."""
+        lines = list(self.lines)
+        for line in log:
+            line = replace(line, seq=line.seq + self._offset)
+            if not lines or line.seq > lines[-1].seq:
+                lines.append(line)
+                continue
+            for i in range(len(lines) - 1, max(-1, len(lines) - 64), -1):
+                if lines[i].seq == line.seq:
+                    lines[i] = line
+                    break
+        if lines != list(self.lines):
+            self.lines = tuple(lines[-self.MAX_LINES:])
+
+    def new_engine(self) -> None:
+        """The next engine numbers its lines from 1 again: keep them after these."""
+        self._offset = self.lines[-1].seq if self.lines else 0
+
+    def render(self) -> RenderableType:
+        """The newest lines that fit."""
+        size = self.content_size
+        return views.render_log(self.lines, size.width or 60, size.height or 8)
 
 
 class Banner(Widget):
