@@ -97,6 +97,7 @@ ACTION_HELP = {
     "log": "the session's full log, scrollable (Esc closes)",
     "toggle_view": "swap the workspace and the log in their shared panel",
     "quit": "quit: hold the robot, close the recording (asks while recording)",
+    "command_palette": "command palette: every action by name",
 }
 """What each dashboard action does, for the help screen and the command palette."""
 
@@ -104,6 +105,7 @@ ACTION_HELP = {
 def _core_bindings() -> list[Binding]:
     out = [Binding(DEFAULT_KEYS[bid], action, text, id=bid, priority=priority)
            for bid, action, text, priority in BINDING_SPECS]
+    out.append(Binding("ctrl+p", "command_palette", "palette", show=False, priority=True))
     groups = {g: Binding.Group(f"{g} ", compact=True) for _, g, _ in DRIVE_SPECS if g}
     # no ids: the keymap moves the bindings it names to the end, these stay first
     out += [Binding(key, f"drive({key!r})", text if not group else group,
@@ -442,7 +444,6 @@ class TeleopApp(App[int]):
             else:
                 section, what = "dashboard", ACTION_HELP.get(name, binding.description)
             rows.append((section, shown, what))
-        rows.append(("dashboard", "ctrl+p", "command palette: every action by name"))
         return rows
 
     def get_system_commands(self, screen: Any) -> Any:

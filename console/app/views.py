@@ -75,8 +75,9 @@ def render_mode(view: ModeView, engine: str = "running", lines: int = 3,
 
     A latched stop is the state: the mode is then drawn grey and "held" (never a green
     COARSE beside a red ESTOP). ``engine`` is ``"starting"``, ``"running"`` or ``"died"``
-    (then an ENGINE DOWN badge). ``lines`` < 3 puts the trial on the first line;
-    ``switching`` names the profile a switch is starting.
+    (then an ENGINE DOWN badge). ``lines`` < 3: the badges, then the trial and
+    keyboard driving on one line (the profile is in the panel's title); ``switching``
+    names the profile a switch is starting.
     """
     text = Text()
     if view.latched or engine == "died":
@@ -92,20 +93,20 @@ def render_mode(view: ModeView, engine: str = "running", lines: int = 3,
     if engine == "died":
         text.append(" ")
         text.append(" ENGINE DOWN ", style="bold white on red")
-    text.append(" " if lines < 3 else "\n")
+    text.append("\n")
     if view.trial_running:
         text.append(f"trial {view.trial} ", style="bold")
         text.append("● running", style="bold green")
     elif view.trial:
         text.append(f"trial {view.trial} ", style="bold")
-        text.append("done — t starts the next", style="dim")
+        text.append("done" + (" — t starts the next" if lines >= 3 else ""), style="dim")
     else:
-        text.append("no trial yet — t starts one", style="dim")
-    text.append("\n")
-    if view.profile:
-        text.append("profile " if lines >= 3 else "", style="dim")
+        text.append("no trial yet" + (" — t starts one" if lines >= 3 else ""), style="dim")
+    text.append("\n" if lines >= 3 else "  ")
+    if view.profile and lines >= 3:
+        text.append("profile ", style="dim")
         text.append(view.profile, style="bold")
-        text.append("   " if lines >= 3 else "  ")
+        text.append("   ")
     text.append("keyboard driving " if lines >= 3 else "driving ", style="dim")
     text.append("ON" if view.keyboard else "off", style="bold yellow" if view.keyboard else "dim")
     if switching:
@@ -455,11 +456,12 @@ def render_scoreboard(view: ScoreboardView, lines: int = 8, legend: bool = False
                       r.time, "*" if r.best else "", style=style)
     if view.running:
         table.add_row("", str(view.running), "", "", Text("running", style="green"), "")
-    if not view.rows and not view.running:
-        table.add_row(Text("no trials yet", style="dim"), "", "", "", "", "")
+    empty = Text("no trials yet — t starts one", style="dim") if not (
+        view.rows or view.running) else None
+    parts = [table] + ([empty] if empty else [])
     if legend:
-        return Group(table, Text(SCORE_LEGEND, style="dim", no_wrap=True, overflow="ellipsis"))
-    return table
+        parts.append(Text(SCORE_LEGEND, style="dim", no_wrap=True, overflow="ellipsis"))
+    return Group(*parts) if len(parts) > 1 else table
 
 
 # --------------------------------------------------------------------------- status

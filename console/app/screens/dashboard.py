@@ -105,7 +105,9 @@ class Dashboard(Screen[None]):
         for layout in ("small", "narrow", "compact", "wide"):
             self.set_class(name == layout, f"-{layout}")
         self.query_one(StatusPanel).set_class(name == "narrow", "-compact")
-        self.query_one(Footer).compact = name in ("narrow", "small")
+        footer = self.query_one(Footer)
+        footer.compact = name in ("narrow", "small")
+        footer.show_command_palette = name not in ("narrow", "small")  # ctrl+p: in the help
         self.query_one("#too-small", Static).update(
             f"This terminal is {size.width}×{size.height}; the console needs at least "
             f"{MIN_SIZE[0]}×{MIN_SIZE[1]}. Enlarge it (space still e-stops, q quits).")

@@ -60,6 +60,10 @@ class ModePanel(Panel):
     switching: reactive[str] = reactive("")
     """The profile a switch is starting ("" when none)."""
 
+    def watch_view(self, view: views.ModeView) -> None:
+        """The profile's name in the title (the narrow layout has no line for it)."""
+        self.border_title = f"mode · {view.profile}" if view.profile else self.TITLE
+
     def render(self) -> RenderableType:
         """The mode line, the trial line and the keyboard-driving line (two lines when the
         panel has only two)."""
