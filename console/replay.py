@@ -34,8 +34,13 @@ if TYPE_CHECKING:
     from console.plugins import Registry
     from console.recording import Recording
 
-COMPARED = ("success", "touch_violations", "boundary_violation", "total_time_s")
-"""The result fields a replay with the recorded profile must reproduce exactly."""
+COMPARED = ("success", "touch_violations", "boundary_violation", "total_time_s",
+            "max_force_n", "time_over_threshold_s", "force_stops", "phases", "metrics")
+"""Every field of a trial's result (``TrialResult.to_dict`` but the task's name): a replay
+with the recorded profile must reproduce each exactly, and its verdict reads
+``identical`` only when all are equal."""
+PRINT_DIGITS = 3
+"""Decimals a printed value keeps (the recording's times are ms ticks, forces 0.001 N)."""
 
 
 class ReplaySource(InputSource):
@@ -185,6 +190,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--record", metavar="OUT",
                         help="record the replay here (default beside FILE: FILE.replay.mcap, "
                         "or FILE.replay-<profile>-<key=value…>.mcap)")
+    parser.add_argument("--keep-commands", action="store_true",
+                        help="re-apply the operator's recorded scale key presses even for a "
+                        "scale --set overrides (default: the --set value holds, the presses "
+                        "are listed as skipped)")
     parser.add_argument("--overwrite", action="store_true",
                         help="let the replay's recording replace an existing file")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -390,6 +399,39 @@ def default_output(file: str | Path, profile: str | None, sets: list[str]) -> Pa
     return Path(file).with_suffix(f".replay-{tag}.mcap" if tag else ".replay.mcap")
 
 
+def skip_overridden(commands: dict[int, list[OperatorCommand]], sets: list[str]
+                    ) -> tuple[dict[int, list[OperatorCommand]], list[str]]:
+    """The recorded commands without the scale key presses (``set_scale``) of a scale that
+    a ``--set mapper.<option>`` overrides (the option is the scale, or a per-mode preset of
+    it: ``s_coarse`` of ``s``, ``fine_eps_l`` of ``eps_l``), and a line per skipped one."""
+    options = [k.split("=", 1)[0].strip().removeprefix("mapper.") for k in sets
+               if k.strip().startswith("mapper.")]
+
+    def overridden(name: str) -> bool:
+        return any(o == name or o.startswith(f"{name}_") or o.endswith(f"_{name}")
+                   for o in options)
+
+    kept: dict[int, list[OperatorCommand]] = {}
+    skipped = []
+    for t_ns, cmds in commands.items():
+        for cmd in cmds:
+            if cmd.kind == "set_scale" and isinstance(cmd.value, tuple | list) and \
+                    cmd.value and overridden(str(cmd.value[0])):
+                skipped.append(f"{t_ns / 1e9:.3f} s: {cmd.value[0]} = {cmd.value[1]!r}")
+            else:
+                kept.setdefault(t_ns, []).append(cmd)
+    return kept, skipped
+
+
+def _shown(value: Any) -> str:
+    """A result value as printed: floats (also in phases / metrics) to ``PRINT_DIGITS``."""
+    if isinstance(value, float):
+        return f"{round(value, PRINT_DIGITS):g}"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k}: {_shown(v)}" for k, v in value.items()) + "}"
+    return str(value)
+
+
 def compare(original: dict | None, new: dict) -> dict[str, Any]:
     """Field-by-field comparison of the ``COMPARED`` result fields."""
     if original is None:
@@ -413,6 +455,9 @@ def run(args: argparse.Namespace) -> int:
     damage = list(plan["recording"].damage)
     for line in damage:  # what the replay lacks (a lost chunk: its inputs), said up front
         print(f"warning: {args.file}: {line}", file=sys.stderr)
+    skipped: list[str] = []
+    if plan["commands"] and args.set and not getattr(args, "keep_commands", False):
+        plan["commands"], skipped = skip_overridden(plan["commands"], list(args.set))
     if plan["commands"]:  # a console session: its ticks and operator commands
         replays = replay_session(plan, out, overwrite=overwrite)
         originals = plan["originals"]
@@ -433,7 +478,7 @@ def run(args: argparse.Namespace) -> int:
                "overrides": list(args.set), "seed": plan["seed"], "roles": plan["roles"],
                "console_session": bool(plan["commands"]), "trials": trials,
                "original": last["original"], "replay": last["replay"],
-               "recording": str(out), "damage": damage,
+               "recording": str(out), "damage": damage, "skipped_commands": skipped,
                "same": all(t["same"] for t in trials) and bool(trials),
                "differences": last["differences"]}
     if args.json:
@@ -444,13 +489,23 @@ def run(args: argparse.Namespace) -> int:
            if plan["commands"] else "one headless trial")
     print(f"replay of {args.file} through {plan['profile'].name}"
           f"{' with ' + ' '.join(args.set) if args.set else ''} (seed {plan['seed']}): {how}")
+    if skipped:
+        print(f"skipped {len(skipped)} recorded scale key press"
+              f"{'es' * (len(skipped) != 1)} ({'; '.join(skipped)}): "
+              f"{' '.join(args.set)} holds for the whole replay (--keep-commands re-applies "
+              "them)")
     for t in trials:
         orig, new = t["original"] or {}, t["replay"]
         print(f"trial {t['trial']:<14}  {'original':>12}  {'replay':>12}")
-        for k in (*COMPARED, "max_force_n", "force_stops"):
-            print(f"{k:>20}  {orig.get(k, '-')!s:>12}  {new.get(k, '-')!s:>12}")
+        for k in ("scale", *COMPARED):
+            if k == "scale" and k not in orig and k not in new:
+                continue
+            a = _shown(orig[k]) if k in orig else "-"
+            b = _shown(new[k]) if k in new else "-"
+            print(f"{k:>22}  {a:>12}  {b:>12}")
         print("  identical" if t["same"] else f"  differs in {', '.join(t['differences'])}")
-    print(f"recorded beside it: {out}")
+    beside = Path(out).resolve().parent == Path(args.file).resolve().parent
+    print(f"recorded {'beside it' if beside else 'to'}: {out}")
     return 0
 
 
