@@ -7,10 +7,13 @@ STAMP := $(VENV)/.installed
 .PHONY: console test bench lint clean
 
 $(STAMP): pyproject.toml
+	@if test -x $(VENV)/bin/python; then echo "updating $(VENV) (pyproject.toml changed)…"; \
+	else echo "setting up $(VENV) (first run, about 2 minutes)…"; fi
 	@test -x $(VENV)/bin/python || $(PY) -m venv $(VENV) || python3 -m venv $(VENV)
-	$(VENV)/bin/python -m pip install -q --upgrade pip
-	$(VENV)/bin/python -m pip install -q -e '.[all,test]'
+	@$(VENV)/bin/python -m pip install -q --upgrade pip
+	@$(VENV)/bin/python -m pip install -q -e '.[all,test]'
 	@touch $(STAMP)
+	@echo "$(VENV) is ready"
 
 console: $(STAMP)
 	$(VENV)/bin/teleop console
