@@ -277,3 +277,45 @@ def fcntl_winsize(fd: int, rows: int, cols: int) -> None:
     import termios
 
     fcntl.ioctl(fd, termios.TIOCSWINSZ, struct.pack("HHHH", rows, cols, 0, 0))
+
+
+def test_a_refused_leap_connection_says_where_and_what_to_check(tmp_path):
+    """leap-ws on a port nobody listens on: the status row's reason, the gesture panel
+    and a headless run's STALE_INPUT all say the connection was refused and why."""
+    import socket
+
+    from console.app import views
+    from console.engine import run_headless
+    from console.interfaces import PluginContext
+    from console.plugins import registry
+    from console.types import Snapshot
+
+    if "leap-ws" not in registry().names("input"):
+        pytest.skip("leap-ws is not installed")
+    with socket.socket() as s:  # a free port, closed again: connections are refused
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    url = f"ws://127.0.0.1:{port}/v6.json"
+    want = f"connection refused on 127.0.0.1:{port} — is the tracking service running"
+    src = registry().get_input_source("leap-ws")({"url": url, "reconnect_s": 0.1},
+                                                 PluginContext(role="hands"))
+    src.open()
+    try:
+        t_end = time.monotonic() + 5.0
+        while want not in src.health(time.monotonic_ns()).error:
+            assert time.monotonic() < t_end, src.health(time.monotonic_ns())
+            time.sleep(0.02)
+        health = src.health(time.monotonic_ns())
+    finally:
+        src.close()
+    snap = Snapshot(sources=(health,))
+    for width in (36, 60, 120):  # the reason whole at every width
+        status = views.render_status(views.StatusView.from_snapshot(snap), width, True).plain
+        assert want in status.replace("\n", "") or want in status, (width, status)
+    assert want in views.render_gesture(views.GestureView.from_snapshot(snap), 36).plain
+    profile = load_profile("demo-leap", overrides=[
+        'input.hand.plugin="leap-ws"', f'input.hand.url="{url}"', "input.hand.reconnect_s=0.1",
+        'backend.plugin="point"', 'task.plugin="free"'])
+    report = run_headless(profile, seed=0, duration_s=1.0)
+    assert report["safety_events"].get("STALE_INPUT") and want in report[
+        "stale_input_reason"], report

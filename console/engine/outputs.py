@@ -64,6 +64,16 @@ class Outputs:
     keyboard: bool
     _workspace: Any
     safety_events: dict[str, int]
+    stale_reason: str
+
+    def source_problems(self) -> str:
+        """What the sources that are not connected or failing say (``role: why; …``)."""
+        problems = []
+        for role, src in self.sources.items():
+            h = self._call(self._name(src), src.health, self.now_ns, expect=SourceHealth)
+            if h is not None and (not h.connected or h.error):
+                problems.append(f"{role}: {h.error or 'not connected'}")
+        return "; ".join(problems)
 
     def tick_percentiles(self, recent: int | None = None) -> tuple[float, float]:
         """(p50, p99) tick cost in µs over the kept ticks, or the ``recent`` newest."""
@@ -149,6 +159,8 @@ class Outputs:
                 self.governor.latched if self.governor is not None else ())}),
         }
         out.update(result.to_dict())
+        if self.stale_reason:
+            out["stale_input_reason"] = self.stale_reason
         if self.record_path is not None:
             out["recording"] = str(self.record_path)
             out["recording_dropped"] = int(getattr(self.recorder, "dropped", 0) or 0)

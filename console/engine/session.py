@@ -184,6 +184,9 @@ class Session(Guarded, Outputs, Loop):
         self.peaks = PeakHold()
         """|F| peaks of the last 2 s (``Snapshot.force_peak``)."""
         self.safety_events: collections.Counter[str] = collections.Counter()
+        self.stale_reason = ""
+        """Why the input went stale, the first time a source said why: the problems of the
+        sources then (``report``'s ``stale_input_reason``)."""
         self.tick_ns = np.zeros(RING, dtype=np.int64)
         self.deadline_misses = 0
         self.misses: collections.deque[DeadlineMiss] = collections.deque(maxlen=MISS_RING)
@@ -264,6 +267,8 @@ class Session(Guarded, Outputs, Loop):
             self.stop_trial()
         self.watchdog.stop()
         drain_events(self)
+        if self.safety_events.get(Status.STALE_INPUT.name):
+            self._note_stale_reason()  # the sources' last word, before they close
         self._command_zero()
         for plugin in [*self.sources.values(), *self.sinks.values(), self.backend,
                        *(self._kb or ())[:1]]:
@@ -429,6 +434,14 @@ class Session(Guarded, Outputs, Loop):
     def _session_s(self) -> float:
         """Session time (s since the first tick; 0 before it)."""
         return 0.0 if self.t0_ns is None else max(0, self.now_ns - self.t0_ns) * 1e-9
+
+    def _note_stale_reason(self) -> None:
+        """Keep why the input is stale: the sources' problems, a named error over a bare
+        "not connected" (a device's first connect may still be under way)."""
+        why = self.source_problems()
+        if why and (not self.stale_reason or ("not connected" in self.stale_reason
+                                              and "not connected" not in why)):
+            self.stale_reason = why
 
     def _fault(self, reason: str) -> None:
         """Latch PLUGIN_FAULT: the first fault is one event line and one recorded event."""
@@ -639,6 +652,8 @@ class Session(Guarded, Outputs, Loop):
             drain_events(self)
         for code in active - self._active_prev:
             self.safety_events[code.name] += 1
+            if code is Status.STALE_INPUT:
+                self._note_stale_reason()
             if code is Status.PLUGIN_FAULT and self._fault_said:
                 self._fault_said = False
                 continue

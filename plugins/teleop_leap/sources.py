@@ -10,6 +10,7 @@ under the operator's user dir, where ``teleop gestures enroll`` writes).
 from __future__ import annotations
 
 import asyncio
+import errno
 import ipaddress
 import json
 import tempfile
@@ -94,6 +95,17 @@ def version_problem(url: str, got: ServiceVersion) -> str:
     if got.version == 1 and urlsplit(url).path in ("", "/"):
         line += " (the Leap service serves v1 on '/': use the path /v6.json)"
     return line
+
+
+def connect_problem(url: str, exc: Exception) -> str:
+    """The line for a connection that could not be made: refused (no service listening)
+    says where and what to check; anything else names the error."""
+    if isinstance(exc, ConnectionRefusedError) or (isinstance(exc, OSError) and (
+            exc.errno == errno.ECONNREFUSED or f"[Errno {errno.ECONNREFUSED}]" in str(exc))):
+        where = urlsplit(url)
+        return (f"connection refused on {where.hostname}:{where.port or 80} — is the "
+                "tracking service running (with web apps allowed)?")
+    return f"{url}: {type(exc).__name__}: {exc}"
 
 
 def closed_problem(url: str, exc: Exception) -> str:
@@ -378,7 +390,7 @@ class LeapWsSource(_HandsSource):
                                     if self._hello else closed_problem(url, exc))[:300]
                 self._service = None
             except Exception as exc:  # refused, reset: say so and retry
-                self._conn_error = f"{url}: {type(exc).__name__}: {exc}"[:300]
+                self._conn_error = connect_problem(url, exc)[:300]
                 self._service = None
             self._connected = False
             t_end = time.monotonic() + float(self.opts["reconnect_s"])
