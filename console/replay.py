@@ -334,13 +334,14 @@ def _as_intended(cmds: list[OperatorCommand], running: bool) -> list[OperatorCom
 
 
 def replay_session(plan: dict[str, Any], record: str | Path | None,
-                   overwrite: bool = False) -> list[dict[str, Any]]:
+                   overwrite: bool = False, progress: Any = None) -> list[dict[str, Any]]:
     """Replay a console session: tick at the recorded tick times (the governor limits
     acceleration over the recorded time between them) and apply the operator's
     commands after the ticks they followed, as the console's engine did (trials started,
     stopped and ended by their task, scales set, e-stops), headless; trials start and stop
     where the operator started and stopped them (``_as_intended``); ``overwrite``: the
-    recording may replace an existing file. Returns each trial's result dict in order."""
+    recording may replace an existing file; ``progress(done)`` (0..1) is called every 1 %
+    of the ticks. Returns each trial's result dict in order."""
     from console.engine import Session
 
     session = Session(plan["profile"], seed=plan["seed"], record=record,
@@ -349,7 +350,11 @@ def replay_session(plan: dict[str, Any], record: str | Path | None,
     try:
         session.open()
         previous = 0  # the previous tick's time (ns): the governor's dt, as the loop gave it
-        for t_ns in plan["ticks"]:
+        ticks = plan["ticks"]
+        step = max(1, len(ticks) // 100)
+        for k, t_ns in enumerate(ticks):
+            if progress is not None and k % step == 0:
+                progress(k / len(ticks))
             session.tick(t_ns, (t_ns - previous) * 1e-9 if previous else None)
             previous = t_ns
             session.between_ticks(_as_intended(commands.pop(t_ns, []), session.trial_running))
@@ -423,6 +428,38 @@ def skip_overridden(commands: dict[int, list[OperatorCommand]], sets: list[str]
     return kept, skipped
 
 
+class ProgressBar:
+    """``replaying ━━━━━━━━──── 45 %`` on a terminal, drawn once a replay has taken
+    ``AFTER_S`` (a short one shows nothing), cleared at the end."""
+
+    AFTER_S = 2.0
+    CELLS = 30
+
+    def __init__(self, stream: Any) -> None:
+        import time
+
+        self.stream = stream
+        self.t0 = time.monotonic()
+        self.shown = False
+
+    def __call__(self, done: float) -> None:
+        import time
+
+        if time.monotonic() - self.t0 < self.AFTER_S:
+            return
+        full = round(self.CELLS * done)
+        self.stream.write(f"\rreplaying {'━' * full}{'─' * (self.CELLS - full)} "
+                          f"{100 * done:3.0f} %")
+        self.stream.flush()
+        self.shown = True
+
+    def done(self) -> None:
+        """Clear the bar's line."""
+        if self.shown:
+            self.stream.write("\r" + " " * (self.CELLS + 16) + "\r")
+            self.stream.flush()
+
+
 def _shown(value: Any) -> str:
     """A result value as printed: floats (also in phases / metrics) to ``PRINT_DIGITS``."""
     if isinstance(value, float):
@@ -459,7 +496,10 @@ def run(args: argparse.Namespace) -> int:
     if plan["commands"] and args.set and not getattr(args, "keep_commands", False):
         plan["commands"], skipped = skip_overridden(plan["commands"], list(args.set))
     if plan["commands"]:  # a console session: its ticks and operator commands
-        replays = replay_session(plan, out, overwrite=overwrite)
+        bar = ProgressBar(sys.stderr) if sys.stderr.isatty() and not args.json else None
+        replays = replay_session(plan, out, overwrite=overwrite, progress=bar)
+        if bar is not None:
+            bar.done()
         originals = plan["originals"]
     else:
         replays = [run_headless(plan["profile"], seed=plan["seed"],

@@ -82,3 +82,24 @@ def test_a_set_scale_holds_over_the_recorded_key_presses_unless_kept(tmp_path, c
     assert kept["skipped_commands"] == [] and kept["trials"][0]["replay"]["scale"] == "0.5"
     text = _replay(src, tmp_path / "elsewhere" / "again.mcap", capsys=capsys)
     assert "recorded to:" in text and "beside" not in text, text
+
+
+def test_a_long_replay_draws_a_progress_bar_and_clears_it(tmp_path, monkeypatch):
+    import io
+
+    from console.replay import ProgressBar, replay_plan, replay_session
+
+    src = tmp_path / "console.mcap"
+    _console_session(src)
+    seen: list[float] = []
+    replay_session(replay_plan(src), tmp_path / "again.mcap", progress=seen.append)
+    assert len(seen) >= 100 and seen == sorted(seen) and 0 <= seen[0] and seen[-1] < 1
+    out = io.StringIO()
+    bar = ProgressBar(out)
+    bar(0.5)
+    assert out.getvalue() == ""  # nothing in a replay's first 2 s
+    monkeypatch.setattr(ProgressBar, "AFTER_S", 0.0)
+    bar(0.5)
+    bar.done()
+    assert "replaying" in out.getvalue() and " 50 %" in out.getvalue()
+    assert out.getvalue().endswith("\r")  # the line is cleared
