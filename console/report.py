@@ -125,12 +125,15 @@ def analyse(path: str | Path) -> dict[str, Any]:
     rejected: dict[str, int] = {}  # samples the engine rejected per source (INVALID_INPUT)
     invalid_episodes = 0
     prev_active: set[str] = set()
+    in_trial: float | None = None  # the stream's max |F| since the running trial began (N)
     t0 = rec.t_start_ns
     for m in rec.messages(["/trial/result", "/robot/eef", "/operator/truth", "/robot/wrench",
                            "/safety", "/mode", "/trial/events"]):
         p = m.payload
         if m.topic == "/trial/events":
             stalls += p.get("event") == "stall"
+            if p.get("event") == "trial_start":
+                in_trial = 0.0
             counts = p.get("rejected_samples")
             if isinstance(counts, dict):  # the session's totals so far (trial_stop, end)
                 rejected = {str(k): int(v) for k, v in counts.items()
@@ -138,7 +141,10 @@ def analyse(path: str | Path) -> dict[str, Any]:
             elif p.get("event") == "invalid_input":
                 invalid_episodes += 1
         elif m.topic == "/trial/result":
-            trials.append(_trial_row(p))
+            row = _trial_row(p)
+            row["stream_max_force_n"] = None if in_trial is None else round(in_trial, 6)
+            trials.append(row)
+            in_trial = None
         elif m.topic == "/robot/eef":
             pos = _eef_position(p)
             if pos is not None:
@@ -158,6 +164,8 @@ def analyse(path: str | Path) -> dict[str, Any]:
             if f is not None:
                 force_t.append((m.log_time_ns - t0) / 1e9)
                 force.append(math.sqrt(f[0] ** 2 + f[1] ** 2 + f[2] ** 2))
+                if in_trial is not None:
+                    in_trial = max(in_trial, force[-1])
         elif m.topic == "/safety":
             active = p.get("active")
             if isinstance(active, list):
@@ -264,7 +272,8 @@ def _text(files: list[dict], rows: list[dict], fields: dict[str, tuple] | None =
         st = f["streams"]
         if st:
             mf = st["max_force_n"]
-            out.append(f"  streams: max |F| {'-' if mf is None else f'{mf:.1f} N'}, "
+            out.append(f"  streams (the whole recording, trials or not): max |F| "
+                       f"{'-' if mf is None else f'{mf:.1f} N'}, "
                        f"over {s['f_threshold_n']:g} N for {st['time_over_threshold_s']:.3f} s, "
                        f"safety events {st['safety_events'] or 'none'}, "
                        f"loop stalls {st['loop_stalls']}")
@@ -288,9 +297,10 @@ def _text(files: list[dict], rows: list[dict], fields: dict[str, tuple] | None =
         out.append("")
         for r in rows:
             phases = ", ".join(f"{k} {_mmss(v)}" for k, v in r["phases"].items()) or "-"
-            mf = r["max_force_n"]
+            mf, smf = r["max_force_n"], r.get("stream_max_force_n")
+            stream = "" if smf is None else f" (the stream within the trial: {smf:.1f} N)"
             out.append(f"trial {r['trial']} ({Path(r['file']).name}): phases {phases}; "
-                       f"max force {'-' if mf is None else f'{mf:.1f} N'}; over threshold "
+                       f"max force {'-' if mf is None else f'{mf:.1f} N'}{stream}; over threshold "
                        f"{r['time_over_threshold_s'] or 0:.3f} s; FORCE_STOPs "
                        f"{r['force_stops'] if r['force_stops'] is not None else '-'}"
                        + (f"; {m}" if (m := _metrics_text(r["metrics"], (fields or {}).get(

@@ -103,3 +103,33 @@ def test_a_long_replay_draws_a_progress_bar_and_clears_it(tmp_path, monkeypatch)
     bar.done()
     assert "replaying" in out.getvalue() and " 50 %" in out.getvalue()
     assert out.getvalue().endswith("\r")  # the line is cleared
+
+
+def test_a_trials_max_force_matches_its_stream_and_the_report_says_which_is_which(
+        tmp_path):
+    """Contact before the trial (the operator drove into the wall, then pressed t): the
+    whole recording's max |F| is not the trial's; within the trial both agree."""
+    from console.report import _text, analyse, scoreboard
+
+    path = tmp_path / "wall.mcap"
+    session = Session(load_profile("demo-point", overrides=WALL), seed=2, record=path)
+    session.open()
+    try:
+        for k in range(1000):  # 2 s into the wall, no trial yet
+            session.tick(k * session.period_ns)
+        before = max(f for f in session.peaks.peaks())
+        session.apply(OperatorCommand("set_scale", ("scale", 0.0)))  # hold still
+        session.start_trial()
+        for k in range(1000, 1500):
+            session.tick(k * session.period_ns)
+        session.stop_trial()
+    finally:
+        session.close()
+    f = analyse(path)
+    trial = f["trials"][0]
+    assert before > 60.0 and f["streams"]["max_force_n"] >= before - 1e-6
+    assert trial["max_force_n"] == trial["stream_max_force_n"], trial
+    assert trial["max_force_n"] < f["streams"]["max_force_n"]  # what read as a mismatch
+    text = _text([f], scoreboard([f]))
+    assert "the whole recording, trials or not" in text
+    assert f"(the stream within the trial: {trial['stream_max_force_n']:.1f} N)" in text
