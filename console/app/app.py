@@ -17,6 +17,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
+import functools
 import os
 import sys
 import time
@@ -438,9 +439,9 @@ class TeleopApp(App[int]):
             if name == "drive":
                 section, what = "keyboard driving (while on)", DRIVE_HELP[binding.key]
             elif name == "scale":
-                section, what = "scales", (f"{binding.description} "
-                                           f"{'down' if binding.id.endswith('down') else 'up'}"
-                                           " one step")
+                down = (binding.id or "").endswith("down")
+                section = "scales"
+                what = f"{binding.description} {'down' if down else 'up'} one step"
             else:
                 section, what = "dashboard", ACTION_HELP.get(name, binding.description)
             rows.append((section, shown, what))
@@ -467,9 +468,9 @@ class TeleopApp(App[int]):
             if self.last is not None and spec.name not in dict(self.last.scales):
                 continue
             for direction, word in ((-1, "down"), (1, "up")):
-                commands.append((f"Scale {spec.label} {word}", f"step {spec.label} one notch "
-                                 f"{word}", lambda n=spec.name, d=direction: self.action_scale(
-                                     n, d)))
+                commands.append((f"Scale {spec.label} {word}",
+                                 f"step {spec.label} one notch {word}",
+                                 functools.partial(self.action_scale, spec.name, direction)))
         for title, help_text, callback in commands:
             yield SystemCommand(title, help_text, callback)
         for command in super().get_system_commands(screen):

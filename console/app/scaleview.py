@@ -41,10 +41,10 @@ def _key_text(key: str) -> str:
     return format_key(key)
 
 
-def render_scales(view: ScalesView, keys: bool = True) -> Text:
+def render_scales(view: ScalesView, show_keys: bool = True) -> Text:
     """Each scale ``label = value``; a declared ratio as ``a : b = va : vb (qa : qb)``
     with the order written out; a per-mode scale named with the active mode; then
-    (``keys``) the keys that edit them."""
+    (``show_keys``) the keys that edit them."""
     text = Text()
     scales = dict(view.scales)
     if not scales:
@@ -75,7 +75,7 @@ def render_scales(view: ScalesView, keys: bool = True) -> Text:
         line.append(_fmt_scale(value), style="bold")
         lines.append(line)
     keys = [f"{_key_text(s.key_down)} {_key_text(s.key_up)} {s.label}" for s in view.specs
-            if keys and s.name in scales and s.key_down and s.key_up]
+            if show_keys and s.name in scales and s.key_down and s.key_up]
     text.append(Text("   ").join(lines))
     if keys:
         text.append("\n")

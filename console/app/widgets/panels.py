@@ -97,7 +97,7 @@ class ScalesPanel(Panel):
 
     def render(self) -> RenderableType:
         """``eps_a : eps_l`` (order written out) and/or ``s``."""
-        return views.render_scales(self.view, keys=(self.content_size.height or 2) > 1)
+        return views.render_scales(self.view, show_keys=(self.content_size.height or 2) > 1)
 
 
 class ForcesPanel(Panel):
