@@ -319,3 +319,22 @@ def test_a_refused_leap_connection_says_where_and_what_to_check(tmp_path):
     report = run_headless(profile, seed=0, duration_s=1.0)
     assert report["safety_events"].get("STALE_INPUT") and want in report[
         "stale_input_reason"], report
+
+
+async def test_footer_keys_are_clickable_and_modals_show_their_own_keys():
+    from textual.widgets._footer import FooterKey
+
+    app = create_app(demo(), engine="inline")
+    async with app.run_test(size=(80, 24)) as pilot:
+        await started(pilot)
+        await press(pilot, "r")
+        await until(pilot, lambda: app.screen is not app.dashboard, what="the confirm modal")
+        await pilot.pause(0.2)
+        footer = screen_text(app).splitlines()[-1]
+        assert "y Yes" in footer and "n No" in footer and "trial" not in footer, footer
+        await press(pilot, "n")
+        await until(pilot, lambda: app.screen is app.dashboard, what="back")
+        await pilot.pause(0.2)
+        key = next(k for k in app.dashboard.query(FooterKey) if k.action == "estop")
+        await pilot.click(key)
+        await until(pilot, lambda: Status.ESTOP in app.last.safety.latched, what="ESTOP click")
