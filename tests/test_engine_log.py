@@ -31,15 +31,12 @@ def test_event_log_stamps_time_and_origin_and_reads_as_texts():
 def test_peak_hold_is_the_max_of_the_last_two_seconds():
     rng = np.random.default_rng(4)
     hold = PeakHold(2.0)
-    period = 2_000_000  # 2 ms
-    forces = rng.normal(0.0, 10.0, (4000, 3))
+    times = np.cumsum(rng.integers(1_000_000, 12_000_000, 3000))  # late ticks too (ns)
+    forces = rng.normal(0.0, 10.0, (3000, 3))
     forces[1234] = (0.0, 0.0, 95.9)  # one tick's spike
-    for k, f in enumerate(forces):
-        hold.add(k * period, tuple(f))
-        if k % 97 and k not in (1234, 1235, 1234 + 999, 1234 + 1000, 1234 + 1001):
-            continue
-        lo = max(0, k - 999)  # samples within (t - 2 s, t]
-        window = forces[lo:k + 1]
+    for k, (t, f) in enumerate(zip(times, forces, strict=True)):
+        hold.add(int(t), f if k % 2 else tuple(f))  # an array or a tuple
+        window = forces[(times > t - 2_000_000_000) & (times <= t)]
         want = (*np.abs(window).max(axis=0), np.linalg.norm(window, axis=1).max())
         assert hold.peaks() == pytest.approx(want, rel=1e-12), k
     assert PeakHold().peaks() == (0.0, 0.0, 0.0, 0.0)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import collections
 import math
+from typing import Any
 
 PEAK_WINDOW_S = 2.0
 """How long a peak is held (s)."""
@@ -20,13 +21,14 @@ class PeakHold:
         self._queues: tuple[collections.deque[tuple[int, float]], ...] = tuple(
             collections.deque() for _ in range(4))
 
-    def add(self, t_ns: int, force: tuple[float, float, float]) -> None:
-        """Take the force (N, in B) measured at engine time ``t_ns``."""
-        fx, fy, fz = (float(v) for v in force)
-        values = (abs(fx), abs(fy), abs(fz), math.sqrt(fx * fx + fy * fy + fz * fz))
+    def add(self, t_ns: int, force: Any) -> None:
+        """Take the force (N, in B; a (3,) array or sequence) measured at engine time
+        ``t_ns``."""
+        fx, fy, fz = force.tolist() if hasattr(force, "tolist") else force
         old = t_ns - self.window_ns
-        for q, v in zip(self._queues, values, strict=True):
-            if not math.isfinite(v):
+        for q, v in zip(self._queues, (abs(fx), abs(fy), abs(fz), math.hypot(fx, fy, fz)),
+                        strict=True):
+            if v != v:  # NaN: held as the largest force there is
                 v = math.inf
             while q and q[-1][1] <= v:
                 q.pop()
