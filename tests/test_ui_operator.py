@@ -208,6 +208,12 @@ def test_views_cap_the_debounce_and_name_the_active_modes_scale():
     specs = tuple(registry().get_mapper("incremental").scale_specs)
     view = views.ScalesView((("s", 0.05),), specs, "FINE")
     assert views.render_scales(view).plain.startswith("fine s = 0.05")
+    cwr = tuple(registry().get_mapper("cwr").scale_specs)
+    a, b = cwr[0], next(x for x in cwr if x.name == cwr[0].ratio_with)
+    assert views.scale_header(cwr) == f"ratio {a.label}:{b.label}"  # the declared order
+    assert views.scale_header(specs) == "ratio"
+    switching = views.render_mode(views.ModeView(), "starting", 2, "demo-imu").plain
+    assert switching.splitlines()[1] == "switching to demo-imu…"  # the narrow panel's line
 
 
 def test_a_disconnected_source_is_named_with_its_reason_in_the_gesture_panel():

@@ -123,7 +123,7 @@ def scale_bindings(specs: tuple[ScaleSpec, ...]) -> list[Binding]:
     """The down / up bindings of every scale that declares keys, grouped per scale."""
     out = []
     for spec in specs:
-        group = Binding.Group(spec.label, compact=True)
+        group = Binding.Group(f"{spec.label} ", compact=True)  # a space before the next key
         for direction, key in ((-1, spec.key_down), (1, spec.key_up)):
             if key:
                 out.append(Binding(key, f"scale({spec.name!r}, {direction})", spec.label,
@@ -445,7 +445,8 @@ class TeleopApp(App[int]):
             else:
                 section, what = "dashboard", ACTION_HELP.get(name, binding.description)
             rows.append((section, shown, what))
-        return rows
+        order = ("dashboard", "scales", "keyboard driving (while on)")
+        return sorted(rows, key=lambda r: order.index(r[0]))  # stable: binding order within
 
     def get_system_commands(self, screen: Any) -> Any:
         """The command palette: every dashboard action, then Textual's own."""

@@ -94,6 +94,10 @@ def render_mode(view: ModeView, engine: str = "running", lines: int = 3,
         text.append(" ")
         text.append(" ENGINE DOWN ", style="bold white on red")
     text.append("\n")
+    if lines < 3 and (switching or engine == "starting"):  # the one thing to say
+        text.append(f"switching to {switching}…" if switching else "engine starting…",
+                    style="bold italic yellow")
+        return text
     if view.trial_running:
         text.append(f"trial {view.trial} ", style="bold")
         text.append("● running", style="bold green")
@@ -402,7 +406,7 @@ class ScoreboardView:
     rows: tuple[ScoreRow, ...] = ()
     running: int = 0  # trial number in progress (0 = none)
     scale: str = "ratio"
-    """The first column's header (``scale_header``)."""
+    """What the first column's labels are (``scale_header``; the panel's title says it)."""
 
     @classmethod
     def from_snapshot(cls, snap: Snapshot) -> ScoreboardView:
@@ -437,7 +441,7 @@ def render_scoreboard(view: ScoreboardView, lines: int = 8, legend: bool = False
                   header_style="bold dim")
     short = width < 44
     columns: tuple[tuple[str, JustifyMethod], ...] = (
-        (view.scale, "left"), ("#" if short else "trial", "right"), ("touch", "right"),
+        ("ratio", "left"), ("#" if short else "trial", "right"), ("touch", "right"),
         ("bound" if short else "boundary", "center"), ("time", "right"), ("", "left"))
     for name, justify in columns:
         table.add_column(name, justify=justify, no_wrap=True)
@@ -549,8 +553,10 @@ def render_status(view: StatusView, width: int = 50, compact: bool = False) -> T
         text.append("\n")
     pct = 100.0 * view.deadline_misses / view.ticks if view.ticks else 0.0
     text.append("" if compact else "engine ", style="dim")
-    text.append(f"p99 {view.tick_p99_us:.0f} µs  missed {view.deadline_misses}/{view.ticks}"
-                f" ({pct:.2f} %)", style="bold red" if pct > 1.0 else "")
+    text.append(f"p99 {view.tick_p99_us:.0f} µs  missed {pct:.2f} % ({view.deadline_misses})"
+                if compact else f"p99 {view.tick_p99_us:.0f} µs  missed "
+                f"{view.deadline_misses}/{view.ticks} ({pct:.2f} %)",
+                style="bold red" if pct > 1.0 else "")
     text.append("\n")
     text.append("rec ", style="dim")
     if view.recording:

@@ -144,6 +144,10 @@ class ScoreboardPanel(Panel):
     view: reactive[views.ScoreboardView] = reactive(views.ScoreboardView)
     """Finished trials (ratio, trial, touch, boundary, time, best) and the running one."""
 
+    def watch_view(self, view: views.ScoreboardView) -> None:
+        """The title names what the ratio column holds (``ratio eps_a:eps_l``)."""
+        self.border_title = f"scoreboard · {view.scale}" if view.scale != "ratio" else self.TITLE
+
     def render(self) -> RenderableType:
         """A table with the newest trials that fit (the best always kept)."""
         size = self.content_size
