@@ -9,6 +9,7 @@ imported only in ``run`` so that ``teleop --help`` stays light.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 import threading
@@ -83,8 +84,9 @@ def run(args: argparse.Namespace) -> int:
         threading.Thread(target=_end_after_hangup, args=(app, sys.stdin.fileno()),
                          name="terminal-backstop", daemon=True).start()
     app.run()
-    for line in app.recording_summary():
-        print(f"teleop console: {line}")
+    with contextlib.suppress(OSError):  # a terminal that hung up reads nothing
+        for line in app.recording_summary():
+            print(f"teleop console: {line}", flush=True)
     if app.problems:
         print(f"teleop console: {app.profile_source}: invalid profile; nothing was started",
               file=sys.stderr)
