@@ -12,6 +12,8 @@ times in s, rates in Hz.
 
 from __future__ import annotations
 
+import functools
+import io
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -795,6 +797,14 @@ def log_text(line: LogLine) -> Text:
     return text
 
 
+@functools.cache
+def _wrap_console() -> Any:
+    """A console only for measuring and wrapping text (never printed to)."""
+    from rich.console import Console
+
+    return Console(width=200, color_system=None, legacy_windows=False, file=io.StringIO())
+
+
 LOG_INDENT = 18
 """Cells before a log line's message (time and origin)."""
 
@@ -802,12 +812,10 @@ LOG_INDENT = 18
 def render_log(lines: Sequence[LogLine], width: int = 60, height: int = 8) -> Text:
     """The newest lines that fit ``height`` rows of ``width`` cells, each in full: a line
     longer than the width wraps onto the next rows under its message."""
-    from rich.console import Console
-
     width = max(LOG_INDENT + 8, width)
     if not lines:
         return Text("no events yet", style="dim")
-    console = Console(width=width, color_system=None, legacy_windows=False)
+    console = _wrap_console()
     rows: list[Text] = []
     for line in reversed(lines):
         text = log_text(line)

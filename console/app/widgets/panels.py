@@ -208,10 +208,14 @@ class LogPanel(Widget):
         super().__init__(id=id, classes=classes)
         self.border_title = "log"
         self._offset = 0
+        self._newest: LogLine | None = None  # the newest line of the last snapshot taken
 
     def take(self, log: tuple[LogLine, ...]) -> None:
         """Add the lines of ``log`` not seen yet; a line rewritten in place (same number)
         replaces its old text."""
+        if not log or log[-1] == self._newest:  # nothing new (the usual snapshot)
+            return
+        self._newest = log[-1]
         lines = list(self.lines)
         for line in log:
             line = replace(line, seq=line.seq + self._offset)
@@ -222,12 +226,12 @@ class LogPanel(Widget):
                 if lines[i].seq == line.seq:
                     lines[i] = line
                     break
-        if lines != list(self.lines):
-            self.lines = tuple(lines[-self.MAX_LINES:])
+        self.lines = tuple(lines[-self.MAX_LINES:])
 
     def new_engine(self) -> None:
         """The next engine numbers its lines from 1 again: keep them after these."""
         self._offset = self.lines[-1].seq if self.lines else 0
+        self._newest = None
 
     def render(self) -> RenderableType:
         """The newest lines that fit."""
