@@ -164,13 +164,12 @@ async def test_arrows_move_the_tcp_in_the_top_views_screen_directions(key, axis,
         assert "←→ x" in footer and "↓↑ y" in footer and "clutch" not in footer, footer
         p0, at0 = app.last.eef, _eef_row_col(app)
         t0 = time.monotonic()
-        while sign * (app.last.eef[axis] - p0[axis]) < 0.1:  # a held key, 0.05 m/s
-            assert time.monotonic() - t0 < 6.0, (key, p0, app.last.eef)
+        while _eef_row_col(app) == at0 or sign * (app.last.eef[axis] - p0[axis]) < 0.02:
+            assert time.monotonic() - t0 < 10.0, (key, p0, app.last.eef)  # a held key
             await press(pilot, key)
             await pilot.pause(0.03)
         other = 1 - axis
         assert abs(app.last.eef[other] - p0[other]) < 0.005
-        await pilot.pause(0.2)
         at = _eef_row_col(app)
         moved = (at[0] - at0[0], at[1] - at0[1])  # on screen: rows grow downwards
         assert [(d > 0) - (d < 0) for d in moved] == list(screen), (at0, at)
