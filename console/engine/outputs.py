@@ -58,11 +58,22 @@ class Outputs:
     trial_running: bool
     results: list[Any]
     events: Any
+    peaks: Any
     record_path: Any
     recorder: Any
     keyboard: bool
     _workspace: Any
     safety_events: dict[str, int]
+    stale_reason: str
+
+    def source_problems(self) -> str:
+        """What the sources that are not connected or failing say (``role: why; …``)."""
+        problems = []
+        for role, src in self.sources.items():
+            h = self._call(self._name(src), src.health, self.now_ns, expect=SourceHealth)
+            if h is not None and (not h.connected or h.error):
+                problems.append(f"{role}: {h.error or 'not connected'}")
+        return "; ".join(problems)
 
     def tick_percentiles(self, recent: int | None = None) -> tuple[float, float]:
         """(p50, p99) tick cost in µs over the kept ticks, or the ``recent`` newest."""
@@ -109,6 +120,7 @@ class Outputs:
             scales=tuple(self._scales().items()),
             scale_specs=tuple(type(self.mapper).scale_specs),
             force=_vec3(st.force), torque=_vec3(st.torque),
+            force_peak=self.peaks.peaks(),
             vibration_hz=self.vibration, feedback=tuple(self.feedback.items()),
             eef=_vec3(st.position),
             target=cmd_target,
@@ -121,7 +133,7 @@ class Outputs:
             tick_p99_us=self._recent_p99(), deadline_misses=self.deadline_misses,
             recent_misses=tuple(self.misses),
             ticks=self.ticks, trial=self.trial, trial_running=self.trial_running,
-            results=tuple(self.results), events=tuple(self.events),
+            results=tuple(self.results), events=tuple(self.events), log=self.events.lines(),
             recording=str(self.record_path or ""),
             recording_bytes=int(getattr(self.recorder, "bytes_written", 0) or 0),
             profile=self.profile.name, keyboard=self.keyboard, workspace=self._workspace,
@@ -147,6 +159,8 @@ class Outputs:
                 self.governor.latched if self.governor is not None else ())}),
         }
         out.update(result.to_dict())
+        if self.stale_reason:
+            out["stale_input_reason"] = self.stale_reason
         if self.record_path is not None:
             out["recording"] = str(self.record_path)
             out["recording_dropped"] = int(getattr(self.recorder, "dropped", 0) or 0)

@@ -105,9 +105,9 @@ class CwrMapper(Mapper):
     description = "IMU-CWR: floating-frame twist of a unit skeleton, rescaled ε_l:ε_a (eq. 15)"
     scale_specs = (
         ScaleSpec("eps_l", "ε_l", "linear", key_down="left_curly_bracket",
-                  key_up="right_curly_bracket", ratio_with="eps_a", **EPS_KEYS),
+                  key_up="right_curly_bracket", ratio_with="eps_a", per_mode=True, **EPS_KEYS),
         ScaleSpec("eps_a", "ε_a", "angular", key_down="left_square_bracket",
-                  key_up="right_square_bracket", **EPS_KEYS),
+                  key_up="right_square_bracket", per_mode=True, **EPS_KEYS),
     )
     options = (
         Option("eps_l", "float", 5.0, "linear scale ε_l, COARSE preset (1)", min=0.0, max=20.0),
