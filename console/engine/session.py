@@ -429,9 +429,11 @@ class Session(Guarded, Outputs, Loop):
     def _queued_s(self) -> float:
         """The loop thread's run-queue wait since the tick began (s; 0 where unknown)."""
         fd, at_start = self._sched_fd, self._tick_sched
+        if fd is None or at_start is None:
+            return 0.0
         try:
             return (int(os.pread(fd, 64, 0).split()[1]) - int(at_start.split()[1])) * 1e-9
-        except (OSError, TypeError, ValueError, IndexError):
+        except (OSError, ValueError, IndexError):
             return 0.0
 
     def _session_s(self) -> float:
