@@ -24,6 +24,7 @@ _EXPORTS = {
     "console.plausibility": ("SampleBounds", "check_sample"),
     "console.scales": ("ScaleSpec",),
     "console.profiles": ("load_profile", "user_dir"),
+    "console.plugins": ("registry",),
     "console.trials": ("ForceStats",),
     "console.ik": ("ArmKinematics", "IKParams", "ik_step"),
     "console.kinematics.se3": ("SE3", "SO3", "adjoint", "exp_se3", "exp_so3", "log_se3",

@@ -227,6 +227,11 @@ class Mapper(Plugin, abc.ABC):
 class RobotBackend(Plugin, abc.ABC):
     """A robot: real or simulated. Commands arrive only through the safety governor."""
 
+    requires_device: ClassVar[bool] = False
+    """True when the backend drives hardware an option names (no default reaches one): the
+    contract suite's ``backend_plugin`` fixture skips it, and its package runs
+    ``check_backend(cls, options)`` against its own simulator."""
+
     def open(self) -> None:
         """Load / connect. Calling it twice is harmless."""
 

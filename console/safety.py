@@ -1,6 +1,7 @@
 """The safety governor: every command passes here before it reaches a backend (DESIGN.md §6).
 
-Per tick, in order: validity (INVALID_INPUT), latches (ESTOP, FORCE_STOP, PLUGIN_FAULT),
+Per tick, in order: validity (INVALID_INPUT), latches (ESTOP, FORCE_STOP, PLUGIN_FAULT,
+ROBOT_FAULT: the robot's controller reports a stop, ``RobotState.robot_fault``),
 stale input (STALE_INPUT) — all of which make the target zero —, then force gating
 (FORCE_GATED), singularity (DECEL_/HALT_SINGULARITY: MoveIt Servo's thresholds and
 scaling, with the direction judged by probing the condition number along the command), joint
@@ -126,6 +127,7 @@ _MESSAGES = {
     Status.FORCE_STOP: "contact force over the maximum: stopped (recover to clear)",
     Status.ESTOP: "emergency stop (recover to clear)",
     Status.PLUGIN_FAULT: "plugin fault: stopped (recover to clear)",
+    Status.ROBOT_FAULT: "the robot's controller stopped it (clear it there, then recover)",
 }
 
 
@@ -209,7 +211,7 @@ class Governor:
         self._anchor: tuple[np.ndarray, float, float] | None = None  # J₀, σ_min₀, σ_max₀
 
     def latch(self, code: Status, reason: str = "") -> None:
-        """Latch a stop (ESTOP, FORCE_STOP or PLUGIN_FAULT)."""
+        """Latch a stop (ESTOP, FORCE_STOP, PLUGIN_FAULT or ROBOT_FAULT)."""
         assert code in LATCHING, code
         self.latched.add(code)
         self._latched_frozen = frozenset(self.latched)
@@ -262,6 +264,8 @@ class Governor:
                                         "command twist is not 6 finite numbers")
         force = np.asarray(state.force, dtype=float).tolist()
         jac = state.jacobian
+        if state.robot_fault:
+            self.latch(Status.ROBOT_FAULT, state.robot_fault)
         if state.fault:
             self.latch(Status.PLUGIN_FAULT, f"backend fault: {state.fault}")
         elif not math.isfinite(sum(state.eef.ravel().tolist()) + sum(force) + (

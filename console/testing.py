@@ -270,10 +270,11 @@ def _finite_state(s: RobotState) -> bool:
                                                 "gripper"))
 
 
-def check_backend(cls: type[RobotBackend]) -> None:
-    """open/close twice; home, hold, steps stay finite; a NaN command moves nothing."""
+def check_backend(cls: type[RobotBackend], options: dict[str, Any] | None = None) -> None:
+    """open/close twice; home, hold, steps stay finite; a NaN command moves nothing.
+    ``options``: the backend's options (a device backend's address, e.g. its simulator's)."""
     check_declarations(cls)
-    backend = cls(None, context())
+    backend = cls(options, context())
     backend.open()
     backend.open()
     state = backend.home(TaskSetup())

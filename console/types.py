@@ -110,9 +110,11 @@ class Status(enum.IntEnum):
     FORCE_STOP = 8
     ESTOP = 9
     PLUGIN_FAULT = 10
+    ROBOT_FAULT = 11
+    """The robot's own controller stopped it (``RobotState.robot_fault`` says why)."""
 
 
-LATCHING = frozenset({Status.FORCE_STOP, Status.ESTOP, Status.PLUGIN_FAULT})
+LATCHING = frozenset({Status.FORCE_STOP, Status.ESTOP, Status.PLUGIN_FAULT, Status.ROBOT_FAULT})
 """Codes that latch: only an explicit operator recover clears them."""
 
 
@@ -218,6 +220,10 @@ class RobotState:
         objects: task object poses in ``B``: name -> (7,) ``[x, y, z, qw, qx, qy, qz]``.
         contacts: contact pairs this step, e.g. ``("robot", "object")``, ``("object", "table")``.
         fault: non-empty when the backend detected a fault (MuJoCo warning, NaN state).
+        robot_fault: non-empty while the robot's own controller holds the arm stopped (a
+            protective or emergency stop, a lost link, a stopped program), in the
+            controller's words; it latches ROBOT_FAULT, and a recover re-latches it while
+            the controller still reports it.
     """
 
     t_ns: int
@@ -232,6 +238,7 @@ class RobotState:
     objects: Mapping[str, np.ndarray] = field(default_factory=dict)
     contacts: frozenset[tuple[str, str]] = frozenset()
     fault: str = ""
+    robot_fault: str = ""
 
     @property
     def position(self) -> np.ndarray:

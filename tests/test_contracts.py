@@ -33,6 +33,9 @@ def test_mapper_map_never_blocks(mapper_plugin):
 
 
 def test_backend_contract(backend_plugin):
+    if backend_plugin.requires_device:
+        pytest.skip(f"{backend_plugin.name} drives hardware: its package's tests run the "
+                    "contract against its simulator")
     check_backend(backend_plugin)
 
 

@@ -290,7 +290,8 @@ def _safety_lines(view: SafetyView, lines: int) -> Text:
     for event in events:
         text.append("\n")
         text.append(event, style="red" if any(c in event for c in ("ESTOP", "FORCE_STOP",
-                                                                   "PLUGIN_FAULT")) else "")
+                                                                   "PLUGIN_FAULT",
+                                                                   "ROBOT_FAULT")) else "")
     return text
 
 

@@ -702,9 +702,9 @@ class Session(Guarded, Outputs, Loop):
             stop: Callable[[], bool] | None = None) -> None:
         """Run one trial to its end: task done, ``duration_s`` or ``max_trial_s`` (real
         time: wall seconds; else simulated), ``stop()`` (polled once per tick), or a latched
-        PLUGIN_FAULT once the robot has stopped. Real time: the loop runs in a thread of its
-        own (``run_watched``), and this returns at most ``EXIT_GRACE_S`` after the watchdog
-        latched even when the hung call never returns."""
+        PLUGIN_FAULT or ROBOT_FAULT once the robot has stopped. Real time: the loop runs in a
+        thread of its own (``run_watched``), and this returns at most ``EXIT_GRACE_S`` after
+        the watchdog latched even when the hung call never returns."""
         limit_s = duration_s if duration_s is not None else self.profile.engine["max_trial_s"]
         limit_ticks = max(1, int(round(limit_s / self.period_s)))
         self.start_trial()
@@ -723,8 +723,10 @@ class Session(Guarded, Outputs, Loop):
         self.stop_trial()
 
     def _fault_stopped(self) -> bool:
-        """PLUGIN_FAULT is latched, a tick has governed (and recorded) the latch, and the
-        governed output is zero."""
+        """PLUGIN_FAULT or ROBOT_FAULT is latched, a tick has governed (and recorded) the
+        latch, and the governed output is zero."""
         gov = self.governor
         assert gov is not None  # the session is open
-        return Status.PLUGIN_FAULT in self.safety.latched and not any(gov.previous)
+        latched = self.safety.latched
+        return (Status.PLUGIN_FAULT in latched or Status.ROBOT_FAULT in latched) \
+            and not any(gov.previous)
