@@ -4,8 +4,9 @@ Each tick ``step`` waits (at most one period) for the controller's next state an
 ``actual_q``, ``actual_qd``, ``actual_TCP_pose``, ``actual_TCP_speed``, ``actual_TCP_force``
 and the robot and safety status through ``rtde_receive``; ``send`` gives the governed twist
 to ``rtde_control`` as ``speedL`` (or as a ``servoL`` target integrated from the measured
-pose) and kicks the RTDE watchdog, which the control script arms at ``watchdog_hz``: when
-the console dies, hangs or loses the link, the controller stops the program and the arm.
+pose); that write of the command register is also the kick of the RTDE watchdog, which
+``home`` arms at ``watchdog_hz``: when the console dies, hangs or loses the link, the
+controller stops the program and the arm.
 ``hold()`` is ``speedStop`` (``servoStop`` in servol control) when the data stream is
 fresh, a zero ``speedL`` otherwise (never a call that waits on a dead link).
 
@@ -242,8 +243,10 @@ class UrRtdeBackend(RobotBackend):
         return self.state()
 
     def send(self, command: Command) -> None:
-        """The governed twist to the controller, and a watchdog kick; a non-finite one is
-        a fault and the arm holds."""
+        """The governed twist to the controller; a non-finite one is a fault and the arm
+        holds. Every call writes the command register the RTDE watchdog watches, once: the
+        speedL / servoL itself, or (held) a kick; a kick right after a speedL would
+        overwrite it before the controller's cycle read it."""
         self._need()
         twist = np.asarray(command.twist, dtype=float)
         values = twist.tolist() if twist.shape == (6,) else [math.nan]
@@ -252,21 +255,19 @@ class UrRtdeBackend(RobotBackend):
             self.hold()
             return
         moving = any(values)
-        if self._hold:
-            if moving:
-                return
+        if self._hold and not moving:
             self._hold = False
-        self._twist = twist
         rc = self._rc
         with self._io:
-            if self._hold:  # the watchdog's hold came while this send was under way
+            if self._hold:  # held (also: the watchdog's hold came while this send ran)
+                rc.kickWatchdog()
                 return
+            self._twist = twist
             if self.opts["control"] == "servol":
                 self._servo(twist)
             else:
                 rc.speedL(twist_to_ur(twist, self._base).tolist(),
                           float(self.opts["acceleration"]), 0.0)
-            rc.kickWatchdog()
 
     def _servo(self, twist: np.ndarray) -> None:
         """Advance the servoL target by the twist over one period, from the measured pose."""
@@ -321,10 +322,6 @@ class UrRtdeBackend(RobotBackend):
                 break
             time.sleep(0.0002)
         self._state = None
-        with self._io:
-            rr_ok = self._rc.isProgramRunning()
-            if rr_ok and self._watchdog_armed:
-                self._rc.kickWatchdog()
         self._maybe_restart()
 
     def _maybe_restart(self) -> None:

@@ -114,7 +114,9 @@ class UrSim:
         self.program = ""  # the running program's name ("" = none)
         self.runtime_state = 1
         self.registers: dict[str, Any] = {}
-        self.input_seen_ns: dict[str, int] = {}
+        self.input_seen_t: dict[str, float] = {}
+        """When each input was last written, in controller time (s): the watchdog counts
+        the controller's cycles, so a simulator the machine descheduled does not fire it."""
         self.reg_offset = 0
         self._executing = False
         self.speed_target = np.zeros(6)  # [ω, v] in B
@@ -137,6 +139,8 @@ class UrSim:
         cls = registry().get_backend("mujoco")
         self.arm = cls(self._backend_options)
         self.arm.open()
+        self.arm.send(Command(np.array([0.0, 0.0, 0.0, 1e-3, 0.0, 0.0])))
+        self.arm.step(PERIOD_S)  # the first moving step initialises the IK (≈ 0.5 s)
         self.state = self.arm.home(TaskSetup())
         servers: list[tuple[str, Callable[[socket.socket], None]]] = [
             ("dashboard", self._dashboard), ("rtde", self._rtde), ("primary", self._script),
@@ -284,13 +288,12 @@ class UrSim:
 
     def _cycle(self) -> None:
         """One 2 ms controller cycle: the script, the watchdog, the arm, the safety."""
-        now_ns = time.monotonic_ns()
         if self.program:
             self._script_step()
         if self.program and self.watchdog is not None:
             var, hz = self.watchdog
-            seen = self.input_seen_ns.get(var, now_ns)
-            if (now_ns - seen) * 1e-9 > 1.0 / hz:
+            seen = self.input_seen_t.get(var, self.t)
+            if self.t - seen > 1.0 / hz + 1e-9:
                 self._raise("watchdog", f"RTDE watchdog: {var} not updated within "
                             f"{1e3 / hz:.0f} ms: program stopped")
                 self._halt_program()
@@ -344,6 +347,8 @@ class UrSim:
             self.registers[out] = DONE
 
     def _execute(self, cmd: int) -> None:
+        if cmd not in self.commands:
+            self.log.append(f"{self.t:.3f} command {cmd} first executed")
         if not self.commands or self.commands[-1] != cmd or cmd not in CONTINUOUS:
             self.commands.append(cmd)
         if cmd == SPEEDL:
@@ -371,7 +376,7 @@ class UrSim:
             hz = float(self._reg("double", 0, 0.0))
             var = f"input_int_register_{self.reg_offset}"
             self.watchdog = (var, hz) if hz > 0 else None
-            self.input_seen_ns[var] = time.monotonic_ns()
+            self.input_seen_t[var] = self.t
         elif cmd == STOP_SCRIPT:
             self._halt_program()
 
@@ -464,6 +469,8 @@ class UrSim:
             names = w.names(body[8:])
             types = [w.output_type(n) or "NOT_FOUND" for n in names]
             if "NOT_FOUND" in types or not names:
+                self.log.append(f"{self.t:.3f} output recipe refused: " + ", ".join(
+                    n for n, t in zip(names, types, strict=True) if t == "NOT_FOUND"))
                 return bytes([0]) + ",".join(types).encode()
             rid = len(c.outputs) + 1
             every = max(1, int(round(1.0 / (PERIOD_S * min(max(hz, 1.0), 500.0)))))
@@ -479,6 +486,9 @@ class UrSim:
                 types = ["IN_USE" if n in owned and t != "NOT_FOUND" else t
                          for n, t in zip(names, types, strict=True)]
                 if any(t in ("NOT_FOUND", "IN_USE") for t in types) or not names:
+                    self.log.append(f"{self.t:.3f} input recipe refused: " + ", ".join(
+                        f"{n} {t}" for n, t in zip(names, types, strict=True)
+                        if t in ("NOT_FOUND", "IN_USE")))
                     return bytes([0]) + ",".join(types).encode()
                 rid = len(c.inputs) + 1
                 c.inputs[rid] = (names, w.recipe_struct(types))
@@ -498,11 +508,10 @@ class UrSim:
                 values = st.unpack(body[1:1 + st.size])
             except struct.error:
                 return None
-            now_ns = time.monotonic_ns()
             with self.lock:
                 for name, v in zip(names, values, strict=True):
                     self.registers[name] = v
-                    self.input_seen_ns[name] = now_ns
+                    self.input_seen_t[name] = self.t
             return None
         return None
 
