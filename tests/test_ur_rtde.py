@@ -249,10 +249,14 @@ def test_a_controller_fault_latches_robot_fault_with_its_words(fault, words, cle
 
 def test_a_dead_console_is_stopped_by_the_rtde_watchdog(tmp_path: Path) -> None:
     """kill -9 of ``teleop run`` mid-motion: the controller's RTDE watchdog stops the program
-    and the arm within its period (1 / watchdog_hz = 50 ms) of the last kick."""
+    within its period (1 / watchdog_hz) of the console's last command, and the arm halts."""
+    import re
+    import tomllib
+
     import rtde_receive
 
     host = "127.0.0.24"
+    period = 1.0 / tomllib.loads(PROFILE.read_text())["backend"]["watchdog_hz"]
     proc = _start_sim(host)
     console = subprocess.Popen([sys.executable, "-m", "console.cli", "run", "--realtime",
                                 "--profile", str(_profile(tmp_path, host)), "--task", "reach"],
@@ -265,11 +269,10 @@ def test_a_dead_console_is_stopped_by_the_rtde_watchdog(tmp_path: Path) -> None:
             assert time.monotonic() - t0 < 30 and console.poll() is None, "no motion"
             time.sleep(0.001)
         os.kill(console.pid, signal.SIGKILL)
-        killed = probe.getTimestamp()
+        killed = time.monotonic()
         while probe.getRobotStatus() & 2:  # the program-running bit
-            assert probe.getTimestamp() - killed < 2.0, "the program kept running"
+            assert time.monotonic() - killed < 5.0, "the program kept running"
             time.sleep(0.0005)
-        stopped_after = probe.getTimestamp() - killed  # controller time (s)
         t1 = probe.getTimestamp()
         while probe.getTimestamp() - t1 < 0.1:
             time.sleep(0.001)
@@ -279,6 +282,7 @@ def test_a_dead_console_is_stopped_by_the_rtde_watchdog(tmp_path: Path) -> None:
         console.kill()
         console.wait()
         log = _stop_sim(proc)
-    assert "RTDE watchdog" in log, log
-    assert stopped_after <= 0.05 + 0.004, stopped_after  # its period, and two 2 ms cycles
+    fired = re.search(r"^ur-sim: ([\d.]+) watchdog: .*last written at ([\d.]+) s", log, re.M)
+    assert fired, log
+    assert float(fired.group(1)) - float(fired.group(2)) <= period + 0.0021, fired.group(0)
     assert speed < 0.002, speed

@@ -295,7 +295,8 @@ class UrSim:
             seen = self.input_seen_t.get(var, self.t)
             if self.t - seen > 1.0 / hz + 1e-9:
                 self._raise("watchdog", f"RTDE watchdog: {var} not updated within "
-                            f"{1e3 / hz:.0f} ms: program stopped")
+                            f"{1e3 / hz:.0f} ms (last written at {seen:.3f} s): program "
+                            "stopped")
                 self._halt_program()
         target = np.zeros(6)
         accel = STOP_DECEL
