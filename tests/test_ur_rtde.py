@@ -171,13 +171,9 @@ def test_a_connection_failure_is_one_line_before_any_motion(case: str, tmp_path:
     assert "program rtde_control running" not in sim_log  # nothing was uploaded, nothing moved
 
 
-def test_teleop_run_reaches_on_the_simulator(tmp_path: Path) -> None:
-    proc = _start_sim("127.0.0.22")
-    try:
-        run = _run(_profile(tmp_path, "127.0.0.22"))
-    finally:
-        _stop_sim(proc)
-    assert run.returncode == 0, run.stderr
+def test_teleop_run_reaches_on_the_simulator(sim: str, tmp_path: Path) -> None:
+    run = _run(_profile(tmp_path, sim))
+    assert run.returncode == 0, (run.stderr, run.stdout[-600:])
     report = json.loads(run.stdout.strip().splitlines()[-1])
     assert report["success"] is True and report["latched"] == [], report
 
@@ -218,13 +214,16 @@ def _clean(session) -> bool:
     ("sim protective_stop", "protective stopped", ["unlock protective stop"]),
     ("sim estop", "emergency stopped", ["sim release", "power on", "brake release"]),
     ("sim stall 1.0", "data stream stalled", []),
+    ("sim drop_link", "RTDE link lost", []),
 ])
-def test_a_controller_fault_latches_robot_fault_with_its_words(fault, words, clear,
+def test_a_controller_fault_latches_robot_fault_with_its_words(sim: str, fault, words, clear,
                                                                tmp_path: Path) -> None:
+    """The fault latches with the controller's words; a recover while the controller still
+    holds the stop latches again; once cleared at the pendant, the backend restarts its
+    program by itself (it never unlocks anything) and a recover clears the latch."""
     from console import Status
 
-    host = "127.0.0.23"
-    proc = _start_sim(host)
+    host = sim
     session = _session(host, tmp_path)
     try:
         _tick_until(session, lambda: session.ticks > 20)
@@ -244,10 +243,9 @@ def test_a_controller_fault_latches_robot_fault_with_its_words(fault, words, cle
         assert not session.governor.latched, session.governor.reasons
     finally:
         session.close()
-        _stop_sim(proc)
 
 
-def test_a_dead_console_is_stopped_by_the_rtde_watchdog(tmp_path: Path) -> None:
+def test_a_dead_console_is_stopped_by_the_rtde_watchdog(sim: str, tmp_path: Path) -> None:
     """kill -9 of ``teleop run`` mid-motion: the controller's RTDE watchdog stops the program
     within its period (1 / watchdog_hz) of the console's last command, and the arm halts."""
     import re
@@ -255,9 +253,8 @@ def test_a_dead_console_is_stopped_by_the_rtde_watchdog(tmp_path: Path) -> None:
 
     import rtde_receive
 
-    host = "127.0.0.24"
+    host = sim
     period = 1.0 / tomllib.loads(PROFILE.read_text())["backend"]["watchdog_hz"]
-    proc = _start_sim(host)
     console = subprocess.Popen([sys.executable, "-m", "console.cli", "run", "--realtime",
                                 "--profile", str(_profile(tmp_path, host)), "--task", "reach"],
                                cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -281,8 +278,8 @@ def test_a_dead_console_is_stopped_by_the_rtde_watchdog(tmp_path: Path) -> None:
     finally:
         console.kill()
         console.wait()
-        log = _stop_sim(proc)
-    fired = re.search(r"^ur-sim: ([\d.]+) watchdog: .*last written at ([\d.]+) s", log, re.M)
+    log = _dashboard(host, "sim last watchdog")[0]
+    fired = re.search(r"^([\d.]+) watchdog: .*last written at ([\d.]+) s", log)
     assert fired, log
     assert float(fired.group(1)) - float(fired.group(2)) <= period + 0.0021, fired.group(0)
     assert speed < 0.002, speed

@@ -59,6 +59,10 @@ UR5E_Q_LIMIT = (2 * math.pi, 2 * math.pi, math.pi, 2 * math.pi, 2 * math.pi, 2 *
 UR5E_QD_MAX = math.pi
 """Joint speed limit of a UR5e (rad/s)."""
 RESTART_EVERY_S = 0.5
+RECONNECTED_S = 0.02
+"""A speedL / servoL (a few µs) that took longer: ur_rtde reconnected inside it (s)."""
+LINK_WORDS_S = 0.5
+"""A lost link is reported this long after it was seen, even once reconnected (s)."""
 RECEIVED = ("timestamp", "actual_q", "actual_qd", "actual_TCP_pose", "actual_TCP_speed",
             "actual_TCP_force", "robot_mode", "safety_mode", "robot_status_bits",
             "safety_status_bits", "runtime_state")
@@ -130,6 +134,7 @@ class UrRtdeBackend(RobotBackend):
         self._fresh_at = 0.0
         self._restart_at = 0.0
         self._watchdog_armed = False
+        self._link: tuple[float, str] | None = None  # when the link was lost, the words
         self._state: RobotState | None = None
         self.polyscope = ""
 
@@ -258,16 +263,23 @@ class UrRtdeBackend(RobotBackend):
         if self._hold and not moving:
             self._hold = False
         rc = self._rc
+        if not (self._rr.isConnected() and rc.isConnected()):
+            return  # a dead link: ur_rtde would block reconnecting; the watchdog stops the arm
         with self._io:
             if self._hold:  # held (also: the watchdog's hold came while this send ran)
                 rc.kickWatchdog()
                 return
             self._twist = twist
+            t0 = time.monotonic()
             if self.opts["control"] == "servol":
                 self._servo(twist)
             else:
                 rc.speedL(twist_to_ur(twist, self._base).tolist(),
                           float(self.opts["acceleration"]), 0.0)
+            took = time.monotonic() - t0
+        if took > RECONNECTED_S:  # ur_rtde lost the link and reconnected inside the call
+            self._link_lost(f"RTDE link lost (ur_rtde reconnected: a command took "
+                            f"{took * 1e3:.0f} ms)")
 
     def _servo(self, twist: np.ndarray) -> None:
         """Advance the servoL target by the twist over one period, from the measured pose."""
@@ -325,13 +337,23 @@ class UrRtdeBackend(RobotBackend):
         self._maybe_restart()
 
     def _maybe_restart(self) -> None:
+        """Reconnect a dropped link; restart the control program once the robot runs."""
         rr, rc = self._rr, self._rc
+        now = time.monotonic()
+        if not (rr.isConnected() and rc.isConnected()):
+            if now >= self._restart_at:
+                self._restart_at = now + RESTART_EVERY_S
+                with self._io:
+                    for iface in (rr, rc):
+                        if not iface.isConnected():
+                            iface.reconnect()
+                self._watchdog_armed = False
+            return
         if rc.isProgramRunning():
             if not self._watchdog_armed:  # the program restarted: one blocking round trip
                 self._arm_watchdog()
             return
         self._watchdog_armed = False
-        now = time.monotonic()
         if (now < self._restart_at or not self._fresh() or rr.getRobotMode() != w.RUNNING
                 or rr.getSafetyStatusBits() != 1 << w.NORMAL):
             return
@@ -361,7 +383,9 @@ class UrRtdeBackend(RobotBackend):
         rr, rc = self._rr, self._rc
         words = []
         if not (rr.isConnected() and rc.isConnected()):
-            words.append("RTDE link lost")
+            self._link_lost("RTDE link lost")
+        if self._link is not None and time.monotonic() - self._link[0] < LINK_WORDS_S:
+            words.append(self._link[1])
         elif not self._fresh():
             words.append(f"RTDE data stream stalled: no state for "
                          f"{(time.monotonic() - self._fresh_at) * 1e3:.0f} ms")
@@ -374,6 +398,11 @@ class UrRtdeBackend(RobotBackend):
         if not rc.isProgramRunning():
             words.append("control program stopped")
         return f"UR {self.host}: {', '.join(words)}" if words else ""
+
+    def _link_lost(self, words: str) -> None:
+        """Remember a lost link (its program restarted without the watchdog armed)."""
+        self._link = (time.monotonic(), words)
+        self._watchdog_armed = False
 
     def _need(self) -> None:
         if self._rc is None:

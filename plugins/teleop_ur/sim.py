@@ -5,7 +5,9 @@ The unmodified ``ur_rtde`` library connects to it as to a robot:
   (``PolyscopeVersion``, ``is in remote control``, ``running``, ``stop``, ``robotmode``,
   ``safetystatus``, ``unlock protective stop``, ``power on``, ``brake release``, ...) and,
   as the pendant's buttons, ``sim estop``, ``sim release``, ``sim protective_stop``,
-  ``sim drop_link``, ``sim stall <s>`` (simulator only);
+  ``sim drop_link``, ``sim stall <s>``, and ``sim raised <kind>`` (when that fault was last
+  raised, ``time.monotonic_ns``), ``sim last <kind>`` (its newest log line) (simulator
+  only);
 - RTDE (30004), protocol v2: version negotiation, controller version, output and input
   recipes by variable name with UR's types (NOT_FOUND, IN_USE), start/pause, data packages
   at the requested frequency (≤ 500 Hz);
@@ -656,6 +658,12 @@ class UrSim:
             if low == "sim drop_link":
                 self.drop_link()
                 return "sim: RTDE link dropped"
+            if low.startswith("sim last "):
+                kind = low.split()[2]
+                return next((ln for ln in reversed(self.log)
+                             if ln.split()[1:2] == [f"{kind}:"]), "none")
+            if low.startswith("sim raised "):
+                return str(self.raised_ns.get(low.split()[2], 0))
             if low.startswith("sim stall"):
                 try:
                     seconds = float(low.split()[2])
