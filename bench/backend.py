@@ -12,7 +12,12 @@ wall figures include time spent descheduled; CPU time is what the tick costs.
 Peers in the same run: ``np.linalg.pinv`` (the plain pseudo-inverse a DLS step replaces)
 and the ``kinematic`` backend (no physics) on the same motion.
 
-Run: ``.venv/bin/python bench/backend.py [seed]``. Prints µs per tick and the realtime
+Beside them (``--ur``): the ``ur-rtde`` backend against ``teleop ur-sim`` (a process of its
+own on 127.0.0.60): per tick, the receive (``state()`` after the wait for the controller's
+next state) plus the send (``speedL``), next to the ``mujoco`` backend's send + step + state,
+the ratio from the same run.
+
+Run: ``.venv/bin/python bench/backend.py [seed] [--ur]``. Prints µs per tick and the realtime
 factors (simulated seconds per wall / CPU second; target ≥ 20): the split from one
 timed run, the factor itself from ``RUNS`` untimed runs of the same trial (their median),
 as the timers' own cost (a few µs per tick) is no part of the tick.
@@ -163,8 +168,67 @@ def ik_peer(n: int = 20000) -> tuple[float, float]:
     return ours, peer
 
 
+def _per_tick(backend, ticks: int) -> dict:
+    """µs per tick (wall, CPU) of send, step and state, moving slowly back and forth."""
+    from console import Command, TaskSetup
+
+    backend.home(TaskSetup())
+    keys = ("send", "step", "state")
+    wall, cpu = dict.fromkeys(keys, 0), dict.fromkeys(keys, 0)
+    for k in range(ticks):
+        v = 0.02 if (k // 250) % 2 == 0 else -0.02
+        steps = (("send", backend.send, Command(np.array([0, 0, 0, 0, v, 0.0]))),
+                 ("step", backend.step, 0.002), ("state", backend.state, None))
+        for name, fn, arg in steps:
+            w, c = time.perf_counter_ns(), time.thread_time_ns()
+            fn() if arg is None else fn(arg)
+            cpu[name] += time.thread_time_ns() - c
+            wall[name] += time.perf_counter_ns() - w
+    return {f"{n}_{kind}": d[n] / ticks / 1e3 for kind, d in (("wall", wall), ("cpu", cpu))
+            for n in keys}
+
+
+def round_trip(ticks: int = 2000) -> None:
+    """ur-rtde (receive + send) against the simulator beside mujoco (send + step + state)."""
+    import subprocess
+
+    from console import registry
+
+    host = "127.0.0.60"
+    sim = subprocess.Popen([sys.executable, "-m", "console.cli", "ur-sim", "--host", host,
+                            "--duration", "120"], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    try:
+        assert sim.stdout is not None and sim.stdout.readline().startswith("ur-sim:")
+        reg = registry()
+        ur = reg.get_backend("ur-rtde")({"host": host, "stale_s": 0.5, "watchdog_hz": 2.0})
+        ur.open()
+        try:
+            u = _per_tick(ur, ticks)
+        finally:
+            ur.close()
+        mj = reg.get_backend("mujoco")({})
+        mj.open()
+        m = _per_tick(mj, ticks)
+    finally:
+        sim.terminate()
+        sim.wait(timeout=20)
+    for kind in ("cpu", "wall"):
+        ur_rt = u[f"send_{kind}"] + u[f"state_{kind}"]
+        mj_rt = m[f"send_{kind}"] + m[f"step_{kind}"] + m[f"state_{kind}"]
+        print(f"  {kind:4s} µs/tick: ur-rtde receive + send {ur_rt:7.1f} (send "
+              f"{u[f'send_{kind}']:.1f}, state {u[f'state_{kind}']:.1f}; waiting for the "
+              f"controller's next state {u[f'step_{kind}']:.1f}); mujoco send + step + state "
+              f"{mj_rt:7.1f}; ratio ur-rtde / mujoco {ur_rt / mj_rt:.2f}")
+
+
 def main() -> int:
-    seed = int(sys.argv[1]) if len(sys.argv) > 1 else 7
+    args = [a for a in sys.argv[1:] if a != "--ur"]
+    seed = int(args[0]) if args else 7
+    if "--ur" in sys.argv:
+        print(f"load average {open('/proc/loadavg').read().strip()} on {os.cpu_count()} "
+              "cores")
+        round_trip()
+        return 0
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     ours, peer = ik_peer()
     print(f"IK step (DLS + limits + posture): {ours:6.1f} µs CPU; np.linalg.pinv alone "
