@@ -101,7 +101,7 @@ def main() -> int:
             for kind, (raise_cmd, clear) in FAULTS.items():
                 lat = []
                 spurious = 0
-                for _ in range(trials):
+                while len(lat) < trials and spurious < trials:
                     tick_until(s, clean)
                     gov.recover()
                     tick_until(s, lambda: s.ticks % 25 == 0)

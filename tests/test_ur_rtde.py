@@ -115,9 +115,9 @@ def test_an_independent_client_sees_the_commanded_motion(sim: str) -> None:
 
 def test_the_pose_is_the_mujoco_arms_fk_at_the_reported_joints(sim: str) -> None:
     from scipy.spatial.transform import Rotation
+    from teleop_ur.frames import pose_from_ur, pose_to_ur
 
     from console import registry
-    from teleop_ur.frames import pose_from_ur, pose_to_ur
 
     backend = _backend(sim)
     backend.open()
@@ -171,11 +171,34 @@ def test_a_connection_failure_is_one_line_before_any_motion(case: str, tmp_path:
     assert "program rtde_control running" not in sim_log  # nothing was uploaded, nothing moved
 
 
-def test_teleop_run_reaches_on_the_simulator(sim: str, tmp_path: Path) -> None:
-    run = _run(_profile(tmp_path, sim))
+def _documented() -> list[str]:
+    """The shell commands of docs/hardware.md's UR section, in order."""
+    text = (ROOT / "docs" / "hardware.md").read_text()
+    section = text[text.index("## UR e-Series arm"):]
+    blocks = section.split("```sh\n")[1:]
+    return [line for b in blocks for line in b.split("```")[0].splitlines() if line]
+
+
+def test_the_documented_commands_run_against_the_simulator() -> None:
+    """docs/hardware.md, verbatim: ``teleop ur-sim``, then ``teleop run --realtime
+    --profile profiles/ur5e-sim.toml --task reach --json`` reaches; the profile checks."""
+    commands = _documented()
+    assert commands[:2] == ["teleop ur-sim", "teleop run --realtime --profile "
+                            "profiles/ur5e-sim.toml --task reach --json"], commands
+    sim_args = commands[0].split()[2:]
+    proc = _start_sim("127.0.0.1", *sim_args)
+    try:
+        run = subprocess.run([sys.executable, "-m", "console.cli", *commands[1].split()[1:]],
+                             cwd=ROOT, capture_output=True, text=True, timeout=60)
+    finally:
+        _stop_sim(proc)
     assert run.returncode == 0, (run.stderr, run.stdout[-600:])
     report = json.loads(run.stdout.strip().splitlines()[-1])
     assert report["success"] is True and report["latched"] == [], report
+    check = subprocess.run([sys.executable, "-m", "console.cli", *commands[2].split()[1:]],
+                           cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert commands[2] == "teleop profile check profiles/ur5e.toml"
+    assert check.returncode == 0, check.stderr
 
 
 # ----------------------------------------------------------------------------- faults

@@ -59,8 +59,6 @@ UR5E_Q_LIMIT = (2 * math.pi, 2 * math.pi, math.pi, 2 * math.pi, 2 * math.pi, 2 *
 UR5E_QD_MAX = math.pi
 """Joint speed limit of a UR5e (rad/s)."""
 RESTART_EVERY_S = 0.5
-RECONNECTED_S = 0.02
-"""A speedL / servoL (a few µs) that took longer: ur_rtde reconnected inside it (s)."""
 LINK_WORDS_S = 0.5
 """A lost link is reported this long after it was seen, even once reconnected (s)."""
 RECEIVED = ("timestamp", "actual_q", "actual_qd", "actual_TCP_pose", "actual_TCP_speed",
@@ -270,16 +268,11 @@ class UrRtdeBackend(RobotBackend):
                 rc.kickWatchdog()
                 return
             self._twist = twist
-            t0 = time.monotonic()
             if self.opts["control"] == "servol":
                 self._servo(twist)
             else:
                 rc.speedL(twist_to_ur(twist, self._base).tolist(),
                           float(self.opts["acceleration"]), 0.0)
-            took = time.monotonic() - t0
-        if took > RECONNECTED_S:  # ur_rtde lost the link and reconnected inside the call
-            self._link_lost(f"RTDE link lost (ur_rtde reconnected: a command took "
-                            f"{took * 1e3:.0f} ms)")
 
     def _servo(self, twist: np.ndarray) -> None:
         """Advance the servoL target by the twist over one period, from the measured pose."""
@@ -341,6 +334,7 @@ class UrRtdeBackend(RobotBackend):
         rr, rc = self._rr, self._rc
         now = time.monotonic()
         if not (rr.isConnected() and rc.isConnected()):
+            self._link_lost("RTDE link lost")
             if now >= self._restart_at:
                 self._restart_at = now + RESTART_EVERY_S
                 with self._io:
@@ -400,7 +394,8 @@ class UrRtdeBackend(RobotBackend):
         return f"UR {self.host}: {', '.join(words)}" if words else ""
 
     def _link_lost(self, words: str) -> None:
-        """Remember a lost link (its program restarted without the watchdog armed)."""
+        """Remember a lost link, reported for ``LINK_WORDS_S`` even once reconnected (a
+        reconnection restarts the control program without the watchdog armed)."""
         self._link = (time.monotonic(), words)
         self._watchdog_armed = False
 

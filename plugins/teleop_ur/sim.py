@@ -40,7 +40,7 @@ import numpy as np
 
 from console import Command, DeviceError, TaskSetup, registry
 from teleop_ur import rtde_wire as w
-from teleop_ur.frames import pose_to_ur, twist_from_ur, twist_to_ur
+from teleop_ur.frames import pose_from_ur, pose_to_ur, twist_from_ur, twist_to_ur
 
 PORTS = {"dashboard": 29999, "primary": 30001, "secondary": 30002, "realtime": 30003,
          "rtde": 30004}
@@ -363,11 +363,9 @@ class UrSim:
             self.servo_target = None
             self.speed_target = np.zeros(6)
         elif cmd == SERVOL:
-            a = self._doubles(0, 11)
-            from teleop_ur.frames import pose_from_ur
-
-            self.servo_target = pose_from_ur(a[:6])
-            self.servo_lookahead = float(a[9]) if a[9] > 0 else 0.1
+            args = self._doubles(0, 11)
+            self.servo_target = pose_from_ur(args[:6])
+            self.servo_lookahead = float(args[9]) if args[9] > 0 else 0.1
         elif cmd in (SPEED_STOP, SERVO_STOP):
             a = float(self._reg("double", 0, 0.0))
             self.speed_accel = a if a > 0 else STOP_DECEL
@@ -418,7 +416,7 @@ class UrSim:
                 for name, kind in zip(names, _types(names), strict=True):
                     fmt = w.FORMATS[kind]
                     count = int(fmt[:-1]) if len(fmt) > 1 else 1
-                    v = values.get(name)
+                    v: Any = values.get(name)
                     if v is None:
                         v = [0] * count if count > 1 else (0.0 if kind == "DOUBLE" else 0)
                     if count > 1:
