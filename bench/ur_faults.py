@@ -9,12 +9,13 @@ fault is then cleared as an operator would (pendant), the backend restarts its p
 the latch is recovered. ``stall`` is detected after the backend's ``stale_s`` (given with
 ``--stale``; the simulator profile's 0.5 s allows for this shared machine).
 
-Run: ``.venv/bin/python bench/ur_faults.py [trials] [--stale S]``.
+Run: ``.venv/bin/python bench/ur_faults.py [trials] [--stale S] [--only KIND,...]``.
 """
 
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -33,6 +34,14 @@ FAULTS = {
     "drop_link": ("sim drop_link", []),
     "stall": ("sim stall 1.0", []),
 }
+
+
+def _die_with_parent() -> None:
+    """In the child: SIGTERM when the parent dies (Linux ``PR_SET_PDEATHSIG``), so a
+    simulator never outlives the process that started it."""
+    import ctypes
+
+    ctypes.CDLL(None).prctl(1, signal.SIGTERM)
 
 
 def dashboard(*commands: str) -> list[str]:
@@ -86,28 +95,35 @@ def main() -> int:
         i = args.index("--stale")
         stale = float(args[i + 1])
         del args[i:i + 2]
+    only = list(FAULTS)
+    if "--only" in args:
+        i = args.index("--only")
+        only = args[i + 1].split(",")
+        del args[i:i + 2]
     trials = int(args[0]) if args else 50
     load = open("/proc/loadavg").read().strip()
     sim = subprocess.Popen([sys.executable, "-m", "console.cli", "ur-sim", "--host", HOST,
-                            "--duration", "3600"], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+                            "--duration", "3600"], cwd=ROOT, stdout=subprocess.PIPE, text=True,
+                           preexec_fn=_die_with_parent)
     try:
         assert sim.stdout is not None and sim.stdout.readline().startswith("ur-sim:")
-        s = session(stale)
-        gov = s.governor
-        latched = lambda: Status.ROBOT_FAULT in gov.latched  # noqa: E731
-        clean = lambda: s.state is not None and not s.state.robot_fault  # noqa: E731
+        box = [session(stale)]
+        latched = lambda: Status.ROBOT_FAULT in box[0].governor.latched  # noqa: E731
+        clean = lambda: box[0].state is not None and not box[0].state.robot_fault  # noqa: E731
         try:
-            tick_until(s, lambda: s.ticks > 50)
-            for kind, (raise_cmd, clear) in FAULTS.items():
+            tick_until(box[0], lambda: box[0].ticks > 50)
+            for kind in only:
+                raise_cmd, clear = FAULTS[kind]
                 lat = []
                 spurious = 0
                 while len(lat) < trials and spurious < trials:
+                    s = box[0]
                     tick_until(s, clean)
-                    gov.recover()
-                    tick_until(s, lambda: s.ticks % 25 == 0)
+                    s.governor.recover()
+                    tick_until(s, lambda: box[0].ticks % 25 == 0)
                     if latched():  # a fault nobody raised (the loaded machine): not a trial
                         spurious += 1
-                        print(f"  spurious: {gov.reasons}", flush=True)
+                        print(f"  spurious: {s.governor.reasons}", flush=True)
                         continue
                     threading.Thread(target=dashboard, args=(raise_cmd,)).start()
                     t_latch = tick_until(s, latched)
@@ -115,14 +131,19 @@ def main() -> int:
                     lat.append((t_latch - raised) * 1e-6)
                     if clear:
                         dashboard(*clear)
+                    if kind == "drop_link":  # a fresh connection (see docs/decisions.md)
+                        s.stop_trial()
+                        s.close()
+                        time.sleep(0.5)
+                        box[0] = session(stale)
                 a = np.array(lat)
                 print(f"{kind:16s} n={a.size:3d}  p50 {np.percentile(a, 50):6.2f} ms  p99 "
                       f"{np.percentile(a, 99):6.2f} ms  max {a.max():6.2f} ms"
                       + (f"  ({spurious} spurious latches skipped)" if spurious else ""),
                       flush=True)
         finally:
-            s.stop_trial()
-            s.close()
+            box[0].stop_trial()
+            box[0].close()
     finally:
         sim.terminate()
         sim.wait(timeout=20)

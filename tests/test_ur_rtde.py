@@ -28,11 +28,19 @@ SIM_OPTIONS = {"stale_s": 0.5}
 """The simulator is Python on a shared machine: its cycle can slip (see ur5e-sim.toml)."""
 
 
+def _die_with_parent() -> None:
+    """In the child: SIGTERM when the parent dies (Linux ``PR_SET_PDEATHSIG``), so a
+    simulator never outlives the process that started it."""
+    import ctypes
+
+    ctypes.CDLL(None).prctl(1, signal.SIGTERM)
+
+
 def _start_sim(host: str, *extra: str, duration: float = 150.0) -> subprocess.Popen:
     proc = subprocess.Popen(
         [sys.executable, "-m", "console.cli", "ur-sim", "--host", host, "--duration",
          str(duration), *extra], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        text=True)
+        text=True, preexec_fn=_die_with_parent)
     assert proc.stdout is not None
     line = proc.stdout.readline()
     assert line.startswith("ur-sim: UR controller"), (line, proc.stderr.read()

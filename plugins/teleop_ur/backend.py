@@ -59,8 +59,10 @@ UR5E_Q_LIMIT = (2 * math.pi, 2 * math.pi, math.pi, 2 * math.pi, 2 * math.pi, 2 *
 UR5E_QD_MAX = math.pi
 """Joint speed limit of a UR5e (rad/s)."""
 RESTART_EVERY_S = 0.5
-LINK_WORDS_S = 0.5
-"""A lost link is reported this long after it was seen, even once reconnected (s)."""
+LINK_SETTLE_S = 1.0
+"""After the link was last seen lost, the control interface is left alone this long (its
+receive thread reconnects it, replacing its state: a call meanwhile can crash ur_rtde), and
+the loss is reported (s)."""
 RECEIVED = ("timestamp", "actual_q", "actual_qd", "actual_TCP_pose", "actual_TCP_speed",
             "actual_TCP_force", "robot_mode", "safety_mode", "robot_status_bits",
             "safety_status_bits", "runtime_state")
@@ -220,7 +222,7 @@ class UrRtdeBackend(RobotBackend):
         self._rc = self._rr = None
         if rc is not None:
             try:
-                if rc.isConnected() and rc.isProgramRunning():
+                if self._link is None and rc.isConnected() and rc.isProgramRunning():
                     rc.speedStop(float(self.opts["stop_deceleration"]))
                     rc.stopScript()
             finally:
@@ -261,7 +263,7 @@ class UrRtdeBackend(RobotBackend):
         if self._hold and not moving:
             self._hold = False
         rc = self._rc
-        if not (self._rr.isConnected() and rc.isConnected()):
+        if not self._link_ok():
             return  # a dead link: ur_rtde would block reconnecting; the watchdog stops the arm
         with self._io:
             if self._hold:  # held (also: the watchdog's hold came while this send ran)
@@ -294,7 +296,7 @@ class UrRtdeBackend(RobotBackend):
         self._twist = np.zeros(6)
         self._servo_target = None
         rc = self._rc
-        if rc is None or not self._io.acquire(timeout=0.05):
+        if rc is None or not self._link_ok() or not self._io.acquire(timeout=0.05):
             return  # the RTDE watchdog stops the arm if the loop never sends again
         try:
             a = float(self.opts["stop_deceleration"])
@@ -330,18 +332,17 @@ class UrRtdeBackend(RobotBackend):
         self._maybe_restart()
 
     def _maybe_restart(self) -> None:
-        """Reconnect a dropped link; restart the control program once the robot runs."""
+        """Reconnect a dropped receive link; restart the control program once the robot
+        runs."""
         rr, rc = self._rr, self._rc
         now = time.monotonic()
-        if not (rr.isConnected() and rc.isConnected()):
-            self._link_lost("RTDE link lost")
-            if now >= self._restart_at:
+        if not self._link_ok():
+            # the control interface reconnects by itself (its receive thread); the receive
+            # interface does not
+            if not rr.isConnected() and now >= self._restart_at:
                 self._restart_at = now + RESTART_EVERY_S
                 with self._io:
-                    for iface in (rr, rc):
-                        if not iface.isConnected():
-                            iface.reconnect()
-                self._watchdog_armed = False
+                    rr.reconnect()
             return
         if rc.isProgramRunning():
             if not self._watchdog_armed:  # the program restarted: one blocking round trip
@@ -376,9 +377,8 @@ class UrRtdeBackend(RobotBackend):
         """The controller's words for what stops the arm ("" when it runs)."""
         rr, rc = self._rr, self._rc
         words = []
-        if not (rr.isConnected() and rc.isConnected()):
-            self._link_lost("RTDE link lost")
-        if self._link is not None and time.monotonic() - self._link[0] < LINK_WORDS_S:
+        if not self._link_ok():
+            assert self._link is not None
             words.append(self._link[1])
         elif not self._fresh():
             words.append(f"RTDE data stream stalled: no state for "
@@ -389,15 +389,24 @@ class UrRtdeBackend(RobotBackend):
         mode = rr.getRobotMode()
         if mode != w.RUNNING:
             words.append(f"robot mode {w.ROBOT_MODES.get(mode, mode)}")
-        if not rc.isProgramRunning():
+        if self._link is None and not rc.isProgramRunning():
             words.append("control program stopped")
-        return f"UR {self.host}: {', '.join(words)}" if words else ""
+        if not words:
+            return ""
+        return f"UR {self.host}: {', '.join(words)} (clear it on the pendant, then recover)"
 
-    def _link_lost(self, words: str) -> None:
-        """Remember a lost link, reported for ``LINK_WORDS_S`` even once reconnected (a
-        reconnection restarts the control program without the watchdog armed)."""
-        self._link = (time.monotonic(), words)
-        self._watchdog_armed = False
+    def _link_ok(self) -> bool:
+        """Both interfaces connected, and ``LINK_SETTLE_S`` since the link was last seen
+        lost (a reconnection restarts the control program without the watchdog armed)."""
+        if not (self._rr.isConnected() and self._rc.isConnected()):
+            self._link = (time.monotonic(), "RTDE link lost")
+            self._watchdog_armed = False
+            return False
+        if self._link is not None:
+            if time.monotonic() - self._link[0] < LINK_SETTLE_S:
+                return False
+            self._link = None
+        return True
 
     def _need(self) -> None:
         if self._rc is None:
