@@ -96,8 +96,10 @@ def test_extras_declare_every_first_party_plugin_library():
     assert names(extras["mujoco"]) == {"mujoco", "pin"}
     assert {"scikit-learn", "websockets"} <= names(extras["leap"])
     assert names(extras["imu"]) == {"pylsl"}
+    assert "ur-rtde" not in core
+    assert names(extras["ur"]) == {"ur-rtde", "teleop-console"}  # the simulator's arm: mujoco
     assert "mypy" in names(extras["test"])
-    assert extras["all"] == ["teleop-console[mujoco,leap,imu,plot]"]
+    assert extras["all"] == ["teleop-console[mujoco,leap,imu,ur,plot]"]
 
 
 def test_console_ships_py_typed():
