@@ -159,20 +159,50 @@ def _run(profile: Path, *extra: str, timeout: float = 60) -> subprocess.Complete
                           cwd=ROOT, capture_output=True, text=True, timeout=timeout)
 
 
+def _not_a_robot(host: str) -> Iterator[None]:
+    """A server on ``host``:29999 that is not a UR dashboard: it answers every line with
+    "hello" (one connection, then it ends)."""
+    import threading
+
+    srv = socket.create_server((host, 29999))
+    srv.settimeout(30)
+
+    def serve() -> None:
+        try:
+            conn, _ = srv.accept()
+        except OSError:
+            return
+        with conn:
+            conn.sendall(b"hello\n")
+            for _ in conn.makefile("rb"):
+                conn.sendall(b"hello\n")
+
+    t = threading.Thread(target=serve, daemon=True)
+    t.start()
+    yield
+    srv.close()
+    t.join(timeout=5)
+
+
 @pytest.mark.parametrize("case", ["no server", "wrong host", "old controller",
                                   "local control"])
 def test_a_connection_failure_is_one_line_before_any_motion(case: str, tmp_path: Path) -> None:
     host, sim_args, says = {
         "no server": ("127.0.0.31", None, "no UR controller at 127.0.0.31:29999"),
-        "wrong host": ("no-such-robot.invalid", None, "does not resolve"),
+        "wrong host": ("127.0.0.34", None, "127.0.0.34:29999 is not a UR dashboard server"),
         "old controller": ("127.0.0.32", ["--version", "3.15.0"], "PolyScope 3.15.0: too old"),
         "local control": ("127.0.0.33", ["--local-control"], "not in remote control"),
     }[case]
     proc = _start_sim(host, *sim_args, duration=60) if sim_args is not None else None
+    other = _not_a_robot(host) if case == "wrong host" else None
+    if other is not None:
+        next(other)
     try:
         run = _run(_profile(tmp_path, host))
     finally:
         sim_log = _stop_sim(proc) if proc is not None else ""
+        if other is not None:
+            next(other, None)
     lines = run.stderr.strip().splitlines()
     assert run.returncode == 1, (run.returncode, run.stderr)
     assert len(lines) == 1 and says in lines[0], lines

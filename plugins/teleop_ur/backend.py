@@ -233,8 +233,15 @@ class UrRtdeBackend(RobotBackend):
     # ---------------------------------------------------------------- motion
     def home(self, setup: TaskSetup) -> RobotState:
         """Stop where the arm is (a real arm is never moved home unasked) and zero the F/T
-        sensor; task objects are not placed (none are reported)."""
+        sensor; task objects are not placed (none are reported).
+
+        Raises:
+            DeviceError: the RTDE link is down (or was, within ``LINK_SETTLE_S``).
+        """
         self._need()
+        if not self._link_ok():
+            raise DeviceError(f"ur-rtde: {self.host}: RTDE link lost; start the trial again "
+                              "once the robot answers")
         self.hold()
         with self._io:
             self._rc.zeroFtSensor()
