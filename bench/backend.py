@@ -200,13 +200,13 @@ def round_trip(ticks: int = 2000) -> None:
     try:
         assert sim.stdout is not None and sim.stdout.readline().startswith("ur-sim:")
         reg = registry()
-        ur = reg.get_backend("ur-rtde")({"host": host, "stale_s": 0.5, "watchdog_hz": 2.0})
+        ur = reg.get("backend", "ur-rtde")({"host": host, "stale_s": 0.5, "watchdog_hz": 2.0})
         ur.open()
         try:
             u = _per_tick(ur, ticks)
         finally:
             ur.close()
-        mj = reg.get_backend("mujoco")({})
+        mj = reg.get("backend", "mujoco")({})
         mj.open()
         m = _per_tick(mj, ticks)
     finally:

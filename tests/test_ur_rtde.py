@@ -78,7 +78,7 @@ def _dashboard(host: str, *commands: str) -> list[str]:
 def _backend(host: str, **options):
     from console import registry
 
-    cls = registry().get_backend("ur-rtde")
+    cls = registry().get("backend", "ur-rtde")
     return cls({"host": host, **SIM_OPTIONS, **options})
 
 
@@ -133,7 +133,7 @@ def test_the_pose_is_the_mujoco_arms_fk_at_the_reported_joints(sim: str) -> None
         state = backend.state()
     finally:
         backend.close()
-    kin = registry().get_backend("kinematic")({})
+    kin = registry().get("backend", "kinematic")({})
     kin.open()
     fk, _ = kin.kin.fk_jacobian(state.q)
     assert np.allclose(state.eef[:3, 3], fk[:3, 3], atol=2e-3), (state.eef, fk)

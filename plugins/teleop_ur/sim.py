@@ -138,7 +138,7 @@ class UrSim:
         Raises:
             DeviceError: a port cannot be bound (named), or the scene does not load.
         """
-        cls = registry().get_backend("mujoco")
+        cls = registry().get("backend", "mujoco")
         self.arm = cls(self._backend_options)
         self.arm.open()
         self.arm.send(Command(np.array([0.0, 0.0, 0.0, 1e-3, 0.0, 0.0])))
