@@ -217,21 +217,31 @@ def _documented() -> list[str]:
     return [line for b in blocks for line in b.split("```")[0].splitlines() if line]
 
 
-def test_the_documented_commands_run_against_the_simulator() -> None:
-    """docs/hardware.md, verbatim: ``teleop ur-sim``, then ``teleop run --realtime
-    --profile profiles/ur5e-sim.toml --task reach --json`` reaches; the profile checks."""
+def _events(path: Path) -> list[str]:
+    from console.recording import open_reader
+
+    return [str(m.payload) for m in open_reader(path).messages()
+            if m.topic == "/trial/events"]
+
+
+def test_the_documented_commands_run_against_the_simulator(tmp_path: Path) -> None:
+    """docs/hardware.md, verbatim (recorded, to tell a failure's cause): ``teleop ur-sim``,
+    then ``teleop run --realtime --profile profiles/ur5e-sim.toml --task reach --json``
+    reaches; the profile checks."""
     commands = _documented()
     assert commands[:2] == ["teleop ur-sim", "teleop run --realtime --profile "
                             "profiles/ur5e-sim.toml --task reach --json"], commands
     sim_args = commands[0].split()[2:]
     proc = _start_sim("127.0.0.1", *sim_args)
     try:
-        run = subprocess.run([sys.executable, "-m", "console.cli", *commands[1].split()[1:]],
+        run = subprocess.run([sys.executable, "-m", "console.cli", *commands[1].split()[1:],
+                              "--record", str(tmp_path / "run.mcap")],
                              cwd=ROOT, capture_output=True, text=True, timeout=60)
     finally:
-        _stop_sim(proc)
-    assert run.returncode == 0, (run.stderr, run.stdout[-600:])
+        sim_log = _stop_sim(proc)
     report = json.loads(run.stdout.strip().splitlines()[-1])
+    assert run.returncode == 0, "\n".join([run.stderr, str(report["latched"]),
+                                           *_events(tmp_path / "run.mcap"), sim_log])
     assert report["success"] is True and report["latched"] == [], report
     check = subprocess.run([sys.executable, "-m", "console.cli", *commands[2].split()[1:]],
                            cwd=ROOT, capture_output=True, text=True, timeout=60)

@@ -320,12 +320,13 @@ class UrRtdeBackend(RobotBackend):
         return time.monotonic() - self._fresh_at <= float(self.opts["stale_s"])
 
     def step(self, dt: float) -> None:
-        """Wait for the controller's next state (at most ``dt``, at least until one newer
-        than the last step's arrives or the period ends) and restart the control program
+        """Wait for the controller's next state (until one newer than the last step's
+        arrives, at most ``dt`` and one engine period) and restart the control program
         when the robot runs again after a stop the operator cleared."""
         self._need()
         rr = self._rr
-        deadline = time.monotonic() + max(dt, 0.0)
+        # at most one engine period: a real-time engine passes a late tick's whole length
+        deadline = time.monotonic() + min(max(dt, 0.0), self.context.period_s)
         while True:
             ts = rr.getTimestamp()
             if ts != self._last_ts:
