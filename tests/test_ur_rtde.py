@@ -326,15 +326,19 @@ def test_a_dead_console_is_stopped_by_the_rtde_watchdog(sim: str, tmp_path: Path
 
     host = sim
     period = 1.0 / tomllib.loads(PROFILE.read_text())["backend"]["watchdog_hz"]
+    profile = _profile(tmp_path, host)  # a script moving back and forth until killed
+    profile.write_text(profile.read_text().replace('plugin = "oracle"', (
+        'plugin = "scripted"\nwaypoints = [0.4, -0.05, 0.3, 0.4, 0.05, 0.3]\nloop = true')))
     console = subprocess.Popen([sys.executable, "-m", "console.cli", "run", "--realtime",
-                                "--profile", str(_profile(tmp_path, host)), "--task", "reach"],
+                                "--profile", str(profile), "--task", "free"],
                                cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         probe = rtde_receive.RTDEReceiveInterface(host, 500.0, [
             "timestamp", "actual_TCP_speed", "robot_status_bits"])
         t0 = time.monotonic()
         while np.linalg.norm(probe.getActualTCPSpeed()[:3]) < 0.02:
-            assert time.monotonic() - t0 < 30 and console.poll() is None, "no motion"
+            assert time.monotonic() - t0 < 30 and console.poll() is None, (
+                "no motion", console.poll())
             time.sleep(0.001)
         os.kill(console.pid, signal.SIGKILL)
         killed = time.monotonic()
