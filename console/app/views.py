@@ -340,7 +340,7 @@ def render_safety(view: SafetyView, lines: int = 6, width: int = 60) -> Text:
         rest.append(Text("no events yet", style="dim"))
     for event in view.events[-room:] if room else ():
         rest.append(Text(event, style="red" if any(c in event for c in (
-            "ESTOP", "FORCE_STOP", "PLUGIN_FAULT")) else ""))
+            "ESTOP", "FORCE_STOP", "PLUGIN_FAULT", "ROBOT_FAULT")) else ""))
     for line in rest:
         line.truncate(width, overflow="ellipsis")
     return Text("\n").join([head, *rest])
