@@ -6,9 +6,10 @@ shows finished trials in the CWR paper's Table 6 layout (backend-agnostic).
 One row per trial: the scale setting it ran with (the mapper's ``scale_label()``, e.g.
 ``"5:4"`` for eps_a:eps_l), the trial number within that setting, picking touch
 violations, the boundary verdict ("In" / "Out"), and the total time as mm:ss.
-Within each scale setting the best trial is marked ``*``: among trials with a time,
-the one with the fewest boundary violations, then the fewest touches, then the shortest
-time (the first of equals). Trials that never finished are never best.
+Within each scale setting the best trial is marked ``*``: among trials with a time that
+did not fail, the one with the fewest boundary violations, then the fewest touches, then
+the shortest time (the first of equals). Trials that never finished or failed are never
+best.
 """
 
 from __future__ import annotations
@@ -74,6 +75,12 @@ def format_time(seconds: float | None) -> str:
     return f"{total // 60:02d}:{total % 60:02d}"
 
 
+def _eligible(r: TrialResult) -> bool:
+    """A trial that may be best: it has a finite time and did not fail."""
+    return r.success is not False and r.total_time_s is not None and math.isfinite(
+        r.total_time_s)
+
+
 def _rank(row: tuple[int, TrialResult]) -> tuple[int, int, float, int]:
     index, r = row
     return (int(r.boundary_violation), r.touch_violations, float(r.total_time_s or 0.0), index)
@@ -102,7 +109,7 @@ class Scoreboard:
         best: dict[str, int] = {}
         for scale in dict.fromkeys(s for s, _ in self._results):
             timed = [(i, r) for i, (s, r) in enumerate(self._results)
-                     if s == scale and r.total_time_s is not None]
+                     if s == scale and _eligible(r)]
             if timed:
                 best[scale] = min(timed, key=_rank)[0]
         counts: dict[str, int] = {}
@@ -115,7 +122,7 @@ class Scoreboard:
 
     def best(self, scale: str | None = None) -> ScoreRow | None:
         """The best row of ``scale`` (or over all settings, by the same ranking)."""
-        rows = [r for r in self.rows() if r.time_s is not None
+        rows = [r for r in self.rows() if _eligible(r.result)
                 and (scale is None or r.scale == scale)]
         if not rows:
             return None

@@ -116,7 +116,7 @@ async def test_help_lists_every_key_of_the_profile_remapped_ones_included(tmp_pa
         assert rows["→"].startswith("TCP +x") and rows["↑"].startswith("TCP +y")
         text = screen_text(app)
         for needle in ("e-stop", "recover", "clutch", "keyboard driving", "command palette",
-                       "best: fewest violations"):
+                       "best per ratio (violations, time)"):
             assert needle in text, needle
         await press(pilot, "e")  # e-stop acts on the help screen too
         await until(pilot, lambda: Status.ESTOP in app.last.safety.latched, what="ESTOP")

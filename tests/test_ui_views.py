@@ -53,9 +53,11 @@ def test_table6_rows_number_trials_per_ratio_and_mark_the_best():
                                                   ("6:4", 2), ("5:3", 3)]
     assert [r.boundary for r in rows] == ["In", "Out", "In", "In", "In"]
     assert [r.time for r in rows] == ["01:15", "01:03", "00:58", "00:50", "01:01"]
-    # No violations: rows 2 and 4 (a failed trial is not eligible) -> the faster one, 00:58.
-    assert [r.best for r in rows] == [False, False, True, False, False]
-    assert views.best_index([_r(t=None), _r(success=False)]) is None
+    # The best of each ratio: 5:3 -> the "In" trial without touches (01:01, not the faster
+    # "Out"); 6:4 -> 00:58 (the faster 00:50 failed, so it is not eligible).
+    assert [r.best for r in rows] == [False, False, True, False, True]
+    assert not any(r.best for r in views.score_rows([("1", _r(t=None)),
+                                                     ("1", _r(success=False))]))
     assert views.format_mmss(None) == "--:--" and views.format_mmss(59.6) == "01:00"
 
 

@@ -370,35 +370,14 @@ def format_mmss(seconds: float | None) -> str:
     return f"{total // 60:02d}:{total % 60:02d}"
 
 
-def best_index(results: Sequence[TrialResult]) -> int | None:
-    """Index of the best trial: fewest violations (touch + boundary), then the shortest time.
-
-    Only trials that did not fail (``success`` True or None) and have a time are eligible;
-    ties keep the earlier trial. None when no trial is eligible.
-    """
-    best: int | None = None
-    best_key: tuple[int, float] | None = None
-    for i, r in enumerate(results):
-        if r.success is False or r.total_time_s is None or not math.isfinite(r.total_time_s):
-            continue
-        key = (r.touch_violations + int(r.boundary_violation), r.total_time_s)
-        if best_key is None or key < best_key:
-            best, best_key = i, key
-    return best
-
-
 def score_rows(results: Sequence[tuple[str, TrialResult]]) -> tuple[ScoreRow, ...]:
-    """Table 6 rows: trials numbered within their scale label (ratio), best marked."""
-    best = best_index([r for _, r in results])
-    counts: dict[str, int] = {}
-    rows = []
-    for i, (label, r) in enumerate(results):
-        counts[label] = counts.get(label, 0) + 1
-        rows.append(ScoreRow(label, counts[label], r.touch_violations,
-                             "Out" if r.boundary_violation else "In",
-                             "stopped" if r.total_time_s is None else format_mmss(r.total_time_s),
-                             i == best, r.success))
-    return tuple(rows)
+    """Table 6 rows: trials numbered within their scale label (ratio), the best of each
+    ratio marked (``console.trials.Scoreboard``'s ranking)."""
+    from console.trials import Scoreboard
+
+    return tuple(ScoreRow(r.scale, r.trial, r.touch, "Out" if r.boundary else "In",
+                          "stopped" if r.time_s is None else format_mmss(r.time_s), r.best,
+                          r.success) for r in Scoreboard(results).rows())
 
 
 @dataclass(frozen=True, slots=True)
@@ -427,7 +406,7 @@ def scale_header(specs: Sequence[Any]) -> str:
     return "ratio"
 
 
-SCORE_LEGEND = "* best: fewest violations, fastest"
+SCORE_LEGEND = "* best per ratio (violations, time)"
 """What the scoreboard's mark means (its last line when there is room, and the help)."""
 
 
@@ -435,8 +414,8 @@ def render_scoreboard(view: ScoreboardView, lines: int = 8, legend: bool = False
                       width: int = 80) -> Table | Group:
     """The paper's Table 6 columns: ratio, trial, touch, boundary, time; best marked ``*``.
 
-    When there are more trials than ``lines`` − 1 rows, the newest are shown (the best is
-    always kept). ``legend`` adds :data:`SCORE_LEGEND` as the last line. Below 44 cells
+    When there are more trials than ``lines`` − 1 rows, the newest are shown (the best
+    rows are kept first). ``legend`` adds :data:`SCORE_LEGEND` as the last line. Below 44 cells
     the headers are short (``#``, ``bound``).
     """
     table = Table(expand=False, box=None, padding=(0, 1), show_edge=False,
@@ -452,7 +431,7 @@ def render_scoreboard(view: ScoreboardView, lines: int = 8, legend: bool = False
     rows = list(view.rows)
     room = max(1, lines - 1 - (1 if view.running else 0))
     if len(rows) > room:
-        best = [r for r in rows if r.best]
+        best = [r for r in rows if r.best][-room:]
         newest = [r for r in rows if not r.best][-(room - len(best)):] if room > len(best) else []
         rows = sorted(best + newest, key=lambda r: view.rows.index(r))
     for r in rows:
