@@ -242,8 +242,8 @@ def build_parser(argv: Sequence[str], registry: object = None) -> argparse.Argum
     ``argv`` asks for one."""
     parser = argparse.ArgumentParser(
         prog="teleop", description="Operator console for motion-based robot telemanipulation.",
-        epilog="Schemes add their own commands (e.g. `teleop calibrate`, `teleop gestures`); "
-               "`teleop plugins` lists the plugins.")
+        epilog="Plugin packages add their own commands (listed above as declared in the "
+               "`teleop.commands` entry points); `teleop plugins` lists the plugins.")
     _add_common(parser, default=None)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     wanted = _wanted(argv)
@@ -260,7 +260,11 @@ def build_parser(argv: Sequence[str], registry: object = None) -> argparse.Argum
                 importlib.import_module(MODULE_COMMANDS[name]).configure(p)
             except ModuleNotFoundError:
                 pass  # reported when the command runs
-    if wanted is not None and wanted not in CORE_COMMANDS:
+    if wanted is None or wanted in CORE_COMMANDS:  # listed for --help, nothing loaded
+        for name, module in _declared_commands().items():
+            sub.add_parser(name, help=f"(from {module.partition('.')[0]}: "
+                           f"`teleop {name} --help`)")
+    else:
         if registry is None:
             from console.plugins import registry as load
 
@@ -271,6 +275,16 @@ def build_parser(argv: Sequence[str], registry: object = None) -> argparse.Argum
             _add_common(p)
             _plugin_command(name, pkg, "configure", configure, p)
     return parser
+
+
+def _declared_commands() -> dict[str, str]:
+    """The plugins' subcommands declared in the ``teleop.commands`` entry points (name ->
+    the module that registers it), without importing any plugin; core names win."""
+    from importlib.metadata import entry_points
+
+    return {ep.name: ep.value for ep in sorted(entry_points(group="teleop.commands"),
+                                               key=lambda ep: ep.name)
+            if ep.name not in CORE_COMMANDS}
 
 
 def _plugin_command(name: str, package: str, what: str, fn: object, arg: object) -> object:

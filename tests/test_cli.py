@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import time
@@ -71,3 +72,15 @@ def test_profile_list_and_show():
     assert listed.returncode == 0 and "demo-point" in listed.stdout
     shown = _teleop("profile", "show", "demo-point")
     assert shown.returncode == 0 and "wall_stiffness = 5000.0" in shown.stdout
+
+
+def test_help_lists_every_installed_plugin_command() -> None:
+    """`teleop --help` names the plugins' commands (from their declared entry points),
+    and every command an installed plugin registers is declared, so none is missing."""
+    from console.plugins import registry
+
+    registered = set(registry().commands)
+    assert {"calibrate", "gestures", "ur-sim"} <= registered
+    listed = _teleop("--help").stdout
+    for name in registered:
+        assert re.search(rf"^\s+{re.escape(name)}\s+\(from teleop_", listed, re.M), (name, listed)
