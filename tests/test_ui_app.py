@@ -439,9 +439,14 @@ async def test_the_console_keeps_its_threads_and_children_off_the_engines_core()
     gate = threading.Event()
     early = threading.Thread(target=gate.wait, daemon=True)  # started before the console
     early.start()
+    from console.app.widgets.panels import LogPanel
+
     app = create_app(DEMO, engine="process")
-    claimed = lambda: app.last is not None and any(  # noqa: E731
-        e.startswith("engine: loop on core") for e in app.last.events)
+
+    def claims() -> int:  # the session's whole log: a loaded host's stall lines scroll by
+        lines = app.dashboard.query_one(LogPanel).lines
+        return sum(line.text.startswith("engine: loop on core") for line in lines)
+
     try:
         async with app.run_test(size=(100, 30)) as pilot:
             for switch in (False, True):  # the first engine, then the one after a switch
@@ -450,7 +455,8 @@ async def test_the_console_keeps_its_threads_and_children_off_the_engines_core()
                     app.switch_to(DEMO)
                     await until(pilot, lambda old=old: app.handle not in (None, old), 10.0,
                                 "the new engine")
-                await until(pilot, claimed, 15.0, "the engine's loop to claim its core")
+                await until(pilot, lambda n=1 + switch: claims() >= n, 15.0,
+                            "the engine's loop to claim its core")
                 engine = app.handle.process.pid
                 ours = _tasks(os.getpid(), spare=engine)
                 assert early.native_id in ours and len(ours) > 2
