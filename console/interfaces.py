@@ -27,6 +27,7 @@ from console.types import (
     RobotState,
     SafetyStatus,
     Sample,
+    Shape,
     SourceHealth,
     TaskSetup,
     TaskStatus,
@@ -223,6 +224,14 @@ class Mapper(Plugin, abc.ABC):
         """The scale setting as the scoreboard shows it (e.g. ``"5:4"``)."""
         return ":".join(f"{v:g}" for v in self.scales().values())
 
+    def frames(self) -> Mapping[str, tuple[str, np.ndarray]]:
+        """The operator frames the scheme uses, for the recording's ``/tf``: child ->
+        (parent, (4, 4) pose of the child in the parent, m). A parent is another of these
+        frames, ``"base"`` (``B``) or a frame of the scheme's own (e.g. the IMUs' world
+        ``G``), which then roots a tree of its own. Asked on the ticks that record ``/tf``
+        (50 Hz); cheap, no I/O. Default: none."""
+        return {}
+
 
 class RobotBackend(Plugin, abc.ABC):
     """A robot: real or simulated. Commands arrive only through the safety governor."""
@@ -283,6 +292,21 @@ class RobotBackend(Plugin, abc.ABC):
         from console.errors import DeviceError
 
         raise DeviceError(f"backend {self.name!r} has no viewer")
+
+    def frames(self, state: RobotState) -> Mapping[str, tuple[str, np.ndarray]]:
+        """The arm's link frames at ``state``, from the backend's own kinematics, for the
+        recording's ``/tf`` (asked at 50 Hz: cheap, no I/O): name -> (parent, (4, 4) pose
+        of the link in ``B``), parents first; a parent is ``"base"`` or an earlier name.
+        Listing ``"tool"`` (the TCP, ``state.eef``) hangs it from its parent instead of
+        ``base``. Default: none (``/tf`` then holds the tool and the objects only)."""
+        return {}
+
+    def scene(self) -> tuple[Shape, ...]:
+        """The geometry of the robot and its surroundings (``console.Shape``: primitives
+        or meshes, each fixed in a link of ``frames``, an object, ``"tool"`` or
+        ``"base"``), for the recording's ``/scene``. Asked after every ``home``; the scene
+        is recorded again when it changed. Default: none."""
+        return ()
 
     def jacobian(self, q: np.ndarray) -> np.ndarray | None:
         """The TCP Jacobian (6×n, rows ``[ω, v]`` in ``B``) at ``q``, without moving.

@@ -23,7 +23,7 @@ import functools
 import math
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import fields
 from pathlib import Path
 from typing import Any, cast
@@ -262,6 +262,12 @@ def check_mapper(cls: type[Mapper], samples: tuple[Sample, ...] | None = None, *
     for mode in (Mode.STANDBY, Mode.CLUTCH):
         cmd = mapper.map(batches[-1] if samples else {}, mode, state, 0.002)
         assert np.allclose(cmd.twist, 0.0), f"{cls.name} moves in {mode.name}"
+    frames = mapper.frames()
+    assert isinstance(frames, Mapping), f"{cls.name}.frames() must return a mapping"
+    for child, item in frames.items():
+        assert isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], str), \
+            f"{cls.name}.frames()[{child!r}] must be (parent, (4, 4) pose)"
+        _check_pose(f"{cls.name}.frames()[{child!r}]", item[1])
 
 
 def _finite_state(s: RobotState) -> bool:
@@ -293,10 +299,45 @@ def check_backend(cls: type[RobotBackend], options: dict[str, Any] | None = None
     after = backend.state()
     assert _finite_state(after)
     assert np.linalg.norm(after.position - held.position) < 1e-3, "a NaN command moved the robot"
+    check_frames_and_scene(backend, held)
     check_hold(backend)
     check_attachments(backend)
     backend.close()
     backend.close()
+
+
+def _check_pose(what: str, pose: Any) -> None:
+    t = np.asarray(pose, dtype=float)
+    assert t.shape == (4, 4) and np.all(np.isfinite(t)), f"{what}: not a finite (4, 4) pose"
+    assert np.allclose(t[:3, :3] @ t[:3, :3].T, np.eye(3), atol=1e-6) and np.allclose(
+        t[3], [0, 0, 0, 1]), f"{what}: not a rigid transform"
+
+
+def check_frames_and_scene(backend: RobotBackend, state: RobotState) -> None:
+    """``frames(state)``: links with rigid poses whose parents come first (or are
+    ``base``); ``scene()``: valid ``Shape`` values, each in a frame ``/tf`` will hold."""
+    from console.recording.scene import shape_problem
+
+    name = type(backend).name
+    frames = backend.frames(state)
+    assert isinstance(frames, Mapping), f"{name}.frames() must return a mapping"
+    known = {"base"}
+    for link, item in frames.items():
+        assert isinstance(link, str) and isinstance(item, tuple) and len(item) == 2, \
+            f"{name}.frames()[{link!r}] must be (parent, (4, 4) pose in B)"
+        parent, pose = item
+        assert parent in known, (f"{name}.frames(): {link!r} hangs from {parent!r}, not base "
+                                 f"nor a frame listed before it")
+        _check_pose(f"{name}.frames()[{link!r}]", pose)
+        known.add(link)
+    shapes = backend.scene()
+    assert isinstance(shapes, tuple), f"{name}.scene() must return a tuple of Shapes"
+    where = known | set(state.objects) | {"tool"}
+    for shape in shapes:
+        problem = shape_problem(shape)
+        assert not problem, f"{name}: {problem}"
+        assert shape.frame in where, (f"{name}: scene shape {shape.name!r} is in frame "
+                                      f"{shape.frame!r}, which /tf does not hold")
 
 
 HOLD_SPEED = 0.05

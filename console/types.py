@@ -247,6 +247,39 @@ class RobotState:
 
 
 @frozen
+class Shape:
+    """One piece of scene geometry, fixed in a frame (what a backend's ``scene()`` lists).
+
+    Attributes:
+        name: unique within the scene (e.g. the MJCF geom's name).
+        frame: the frame it moves with: a link of ``RobotBackend.frames``, an object of
+            ``RobotState.objects``, ``"tool"`` (the TCP) or ``"base"`` (``B``).
+        kind: ``"box"`` | ``"sphere"`` | ``"cylinder"`` (along its z) | ``"capsule"``
+            (along its z) | ``"mesh"``.
+        pose: (4, 4) pose of the shape's centre in ``frame``.
+        size: (3,) full extents (m): box x, y, z; sphere and cylinder diameters x, y and
+            the cylinder's height z; capsule diameter, diameter, length between the caps'
+            centres. Unused for a mesh.
+        rgba: colour, each 0..1.
+        vertices: a mesh's (n, 3) vertices in the shape's frame (m); None otherwise.
+        triangles: a mesh's (m, 3) vertex indices; None otherwise.
+    """
+
+    name: str
+    frame: str
+    kind: str
+    pose: np.ndarray
+    size: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rgba: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)
+    vertices: np.ndarray | None = None
+    triangles: np.ndarray | None = None
+
+
+SHAPE_KINDS = ("box", "sphere", "cylinder", "capsule", "mesh")
+"""The kinds of ``Shape``."""
+
+
+@frozen
 class TaskSetup:
     """Initial object poses a task asks the backend to place (``B``, ``[x,y,z,qw,qx,qy,qz]``)."""
 

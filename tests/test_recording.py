@@ -124,6 +124,8 @@ def _full_session(path: Path, ticks: int = 300) -> dict:
         for topic, p in payloads.items():
             rec.log(topic, t, p)
             logged[topic].append((t, p))
+            if topic in ("/trial/events", "/safety", "/mode"):  # the writer adds a /log line
+                logged["/log"].append((t, topic))
     rec.close()
     assert rec.error == "" and rec.dropped == 0
     return logged
@@ -225,7 +227,7 @@ def _tick(rng: np.random.Generator, k: int) -> tuple:
 
 
 def _log_tick_as_the_engine_did(rec: Recorder, t: int, raw, governed, code, st, vibration,
-                                tf) -> None:
+                                tf, links=None, operator=None) -> None:
     """The engine's per-tick channels as single ``log`` calls (before ``log_tick``)."""
     rec.log("/command/raw", t, raw)
     rec.log("/command/governed", t, {"twist": governed.twist, "gripper": governed.gripper,
@@ -234,9 +236,13 @@ def _log_tick_as_the_engine_did(rec: Recorder, t: int, raw, governed, code, st, 
                                        "gripper": st.gripper})
     rec.log("/robot/eef", t, {"pose": st.eef})
     if tf:
-        rec.log("/tf", t, {"frames": {"tool": st.eef, **st.objects}})
+        rec.log("/tf", t, {"frames": {"tool": st.eef, **st.objects}, "links": links,
+                           "operator": operator})
     rec.log("/robot/wrench", t, {"force": st.force, "torque": st.torque,
                                  "contacts": sorted("-".join(c) for c in st.contacts)})
+    if tf:
+        rec.log("/scene/force", t, {"force": st.force, "eef": st.eef, "code": code})
+        rec.log("/robot/force", t, {"force": st.force})
     if vibration is not None:
         rec.log("/feedback/vibration", t, {"vibration_hz": vibration})
 
@@ -273,8 +279,15 @@ def test_log_tick_writes_the_messages_of_single_logs_byte_for_byte(tmp_path: Pat
                 rec.log_sample(samples[k % len(samples)], t)
             if k % 7 == 2:
                 rec.log("/mode", t, {"event": "START", "from": "STANDBY", "to": "COARSE"})
-        one.log_tick(t, raw, governed, code, st, vibration, tf=tf)
-        _log_tick_as_the_engine_did(ref, t, raw, governed, code, st, vibration, tf)
+        links = operator = None
+        if tf and k % 4 == 0:  # with the backend's links and the mapper's frames
+            shoulder = np.eye(4)
+            shoulder[:3, 3] = (0.0, 0.0, 0.16)
+            links = {"shoulder": ("base", shoulder), "tool": ("shoulder", st.eef)}
+            operator = {"hand": ("G", np.eye(4))}
+        one.log_tick(t, raw, governed, code, st, vibration, tf, links, operator)
+        _log_tick_as_the_engine_did(ref, t, raw, governed, code, st, vibration, tf, links,
+                                    operator)
         if k % 7 == 2:
             for rec in (one, ref):
                 rec.log("/trial/events", t, {"event": "touch", "trial": 1})
@@ -283,7 +296,7 @@ def test_log_tick_writes_the_messages_of_single_logs_byte_for_byte(tmp_path: Pat
     assert one.error == ref.error == "" and one.dropped == ref.dropped == 0
     got, got_counts = _mcap_messages(tmp_path / "one.mcap")
     want, want_counts = _mcap_messages(tmp_path / "ref.mcap")
-    assert got_counts == want_counts and want_counts["/tf"] == 134
+    assert got_counts == want_counts and want_counts["/tf"] == want_counts["/scene/force"] == 134
     assert want_counts["/input/hands"] == 33 and want_counts["/mode"] == 57
     assert len(got) == len(want) == sum(want_counts.values())
     for g, w in zip(got, want, strict=True):

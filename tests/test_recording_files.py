@@ -314,9 +314,9 @@ def test_a_chunk_cut_out_is_named_with_what_it_held(tmp_path: Path) -> None:
     rec = open_reader(tmp_path / "cut.mcap")
     assert (f"a chunk the summary lists is missing (log time {a / 1e9:.3f}-{b / 1e9:.3f} s): "
             "its messages are lost") in rec.damage, rec.damage
-    assert ("50 of the 150 messages the summary counts are not in the readable chunks "
-            "(/trial/events 50)") in rec.damage
-    assert rec.counts == {"/trial/events": 100} and not rec.complete
+    assert ("100 of the 300 messages the summary counts are not in the readable chunks "
+            "(/trial/events 50, /log 50)") in rec.damage  # (a /log line per event)
+    assert rec.counts == {"/trial/events": 100, "/log": 100} and not rec.complete
 
 
 def test_replay_of_a_file_missing_a_chunk_warns(tmp_path: Path, capsys) -> None:

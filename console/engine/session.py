@@ -53,6 +53,7 @@ from console.modes import ModeMachine
 from console.plugins import Registry
 from console.plugins import registry as load_registry
 from console.profiles import Profile, user_dir
+from console.recording.scene import scene_entities
 from console.safety import Governor
 from console.scales import ratio_notation
 from console.types import (
@@ -60,6 +61,7 @@ from console.types import (
     DeadlineMiss,
     Feedback,
     Limits,
+    Mode,
     ModeEvent,
     RobotState,
     SafetyStatus,
@@ -77,6 +79,7 @@ MISS_RING = 64
 SHARED_HANG_FLOOR_S = 0.25
 """Engines sharing their process (headless, inline) call a plugin hung only past this:
 there the GIL and the host delay calls by more than a real-time deadline."""
+_MODES = tuple(Mode)
 STAGES = ("inputs", "fsm", "mapper", "governor", "backend", "task", "record")
 """The tick's stages, in order (``Session.stage_ns``)."""
 
@@ -217,6 +220,7 @@ class Session(Guarded, Outputs, Loop):
         self.recorder: Any = None
         self._opened = False
         self._homed_at = -1  # self.ticks when the task was last reset and the robot homed
+        self._scene: list | None = None  # the /scene entities last recorded
         self._idle_request: IdleLatencyRequest | None = None
         self._claimed: tuple[int, int, Any, set[int]] | None = None  # (``claim_loop_thread``)
         self.core = core
@@ -252,6 +256,9 @@ class Session(Guarded, Outputs, Loop):
         self.state = self._setup(backend, backend.home, setup, expect=RobotState)
         self._homed_at = self.ticks
         self._setup(self.mapper, self.mapper.reset, self.state)
+        if self.recorder is not None:
+            self._log_mode_state(self.fsm.mode)
+            self._log_scene()
         self._hook("session_started", session=self)
 
     def close(self) -> None:
@@ -309,6 +316,7 @@ class Session(Guarded, Outputs, Loop):
                 self.state = self._call(self._name(self.backend), self.backend.home, setup,
                                         fallback=self.state, expect=RobotState)
             self._homed_at = self.ticks
+            self._log_scene()
         self.trial += 1
         self.fsm.reset()
         self.governor.reset_motion()
@@ -612,8 +620,16 @@ class Session(Guarded, Outputs, Loop):
         holds the robot."""
         rec = self.recorder
         if rec is not None:
-            rec.log_tick(now_ns, cmd, governed, self.safety.code, new_state,
-                         self.vibration if self.sinks else None, self.ticks % 10 == 0)
+            if self.ticks % 10:
+                rec.log_tick(now_ns, cmd, governed, self.safety.code, new_state,
+                             self.vibration if self.sinks else None)
+            else:  # /tf with the arm's links and the operator's frames
+                rec.log_tick(now_ns, cmd, governed, self.safety.code, new_state,
+                             self.vibration if self.sinks else None, True,
+                             self._call(self._name(self.backend), self.backend.frames,
+                                        new_state, expect=Mapping),
+                             self._call(self._name(self.mapper), self.mapper.frames,
+                                        expect=Mapping))
             if len(self.feedback) > 1:
                 log_other_sinks(rec, now_ns, self.feedback)
             if rec.error and self.governor is not None \
@@ -646,6 +662,29 @@ class Session(Guarded, Outputs, Loop):
                 self.recorder.log("/mode", now_ns, {"event": tr.event.value, "from": tr.old.value,
                                                     "to": tr.new.value,
                                                     "gripper": self.fsm.gripper})
+                self._log_mode_state(tr.new)
+
+    def _log_mode_state(self, mode: Mode) -> None:
+        """``/mode/state``: the mode from now on (Foxglove's State Transitions panel)."""
+        if self.recorder is not None:
+            self.recorder.log("/mode/state", self.now_ns, {"mode": mode.value,
+                                                           "index": _MODES.index(mode)})
+
+    def _log_scene(self) -> None:
+        """``/scene`` when the backend's shapes or the task's goal areas changed (after a
+        home); a bad shape is one event line and no scene, never a fault."""
+        if self.recorder is None or self.state is None:
+            return
+        shapes = self._call(self._name(self.backend), self.backend.scene, expect=tuple)
+        view = self._call(self._name(self.task), self.task.view, self.state, expect=TaskView)
+        try:
+            entities = scene_entities(shapes or (), view.goals if view is not None else {})
+        except ValueError as exc:
+            self.events.append(f"{self._name(self.backend)}: {exc}")
+            return
+        if entities != self._scene:
+            self._scene = entities
+            self.recorder.log("/scene", self.now_ns, {"entities": entities})
 
     def _count_safety(self, now_ns: int) -> None:
         """Count and show the statuses that became active (a PLUGIN_FAULT that ``_fault``

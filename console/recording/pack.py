@@ -104,8 +104,9 @@ def _packed_ticks(ticks: list) -> list:
 
 
 def _tick_messages(vibration: Any, tf: bool) -> int:
-    """Messages of one ``log_tick``: five, with vibration and /tf when given."""
-    return 5 + (vibration is not None) + (1 if tf else 0)
+    """Messages of one ``log_tick``: five, with vibration, and /tf, /scene/force and
+    /robot/force when given."""
+    return 5 + (vibration is not None) + (3 if tf else 0)
 
 
 def _code_name(code: Any) -> str:

@@ -283,7 +283,8 @@ class Recorder:
             self._check_time(t_ns)
 
     def log_tick(self, t_ns: int, raw: Command, governed: Command, code: Any,
-                 state: RobotState, vibration: Any = None, tf: bool = False) -> None:
+                 state: RobotState, vibration: Any = None, tf: bool = False,
+                 links: Any = None, operator: Any = None) -> None:
         """Queue the engine's per-tick channels as one record (one call, not five to seven).
 
         The writer process splits it into exactly the messages (same payloads, same
@@ -293,8 +294,11 @@ class Recorder:
         - ``/command/governed``: ``{"twist", "gripper"}`` of ``governed`` and ``code``;
         - ``/robot/joint_states``: ``{"position": q, "velocity": qd, "gripper"}``;
         - ``/robot/eef``: ``{"pose": state.eef}``;
-        - ``/tf`` (when ``tf``): ``{"frames": {"tool": state.eef, **state.objects}}``;
+        - ``/tf`` (when ``tf``): ``{"frames": {"tool": state.eef, **state.objects},
+          "links": links, "operator": operator}`` (the last two when given);
         - ``/robot/wrench``: ``{"force", "torque", "contacts": ["a-b", ...] sorted}``;
+        - ``/scene/force`` and ``/robot/force`` (when ``tf``): ``{"force", "eef", "code"}``,
+          ``{"force"}``;
         - ``/feedback/vibration`` (when ``vibration`` is given): ``{"vibration_hz"}``.
 
         The seven arrays travel as one string of their bytes (C order) when they are
@@ -313,7 +317,9 @@ class Recorder:
             state: the backend's state after the step.
             vibration: the feedback sinks' (3,) frequencies (Hz) as a tuple, or None
                 without sinks.
-            tf: also record ``/tf`` this tick.
+            tf: also record ``/tf``, ``/scene/force`` and ``/robot/force`` this tick.
+            links: with ``tf``, the backend's link frames (``RobotBackend.frames``).
+            operator: with ``tf``, the mapper's operator frames (``Mapper.frames``).
         """
         twist, out, q, qd, eef, force, torque = arrays = (
             raw.twist, governed.twist, state.q, state.qd, state.eef, state.force, state.torque)
@@ -323,10 +329,11 @@ class Recorder:
         except AttributeError:  # not arrays
             f8 = False
         if not f8 or (vibration is not None and type(vibration) is not tuple):
-            self._log_tick_by_message(t_ns, raw, governed, code, state, vibration, tf)
+            self._log_tick_by_message(t_ns, raw, governed, code, state, vibration, tf, links,
+                                      operator)
             return
-        # room for the most a tick logs (7): n itself is needed only on the slow path
-        if self._room < 7 and not self._admit(t_ns, _tick_messages(vibration, tf),
+        # room for the most a tick logs (9): n itself is needed only on the slow path
+        if self._room < 9 and not self._admit(t_ns, _tick_messages(vibration, tf),
                                                "log_tick()"):
             return
         try:
@@ -347,8 +354,9 @@ class Recorder:
                             vibration))
         if tf:
             self._batch.append((len(self._ticks) - _TICK_FIELDS, _EXTRAS,
-                                _pack(state.objects)))
-            self._room -= 1
+                                _pack(state.objects), _pack(links) if links else None,
+                                _pack(operator) if operator else None))
+            self._room -= 3
         self._room -= 5 if vibration is None else 6
         if t_ns >= self._check_t:  # (also: t_ns is a number)
             self._check_time(t_ns)
@@ -370,7 +378,8 @@ class Recorder:
         self._contacts = contacts if type(contacts) is frozenset else None
 
     def _log_tick_by_message(self, t_ns: int, raw: Command, governed: Command, code: Any,
-                             state: RobotState, vibration: Any, tf: bool) -> None:
+                             state: RobotState, vibration: Any, tf: bool, links: Any = None,
+                             operator: Any = None) -> None:
         """``log_tick`` as single ``log`` calls (for arrays that are not float64)."""
         self.log("/command/raw", t_ns, {"twist": raw.twist, "gripper": raw.gripper,
                                         "reanchor": raw.reanchor})
@@ -380,9 +389,18 @@ class Recorder:
                                                "gripper": state.gripper})
         self.log("/robot/eef", t_ns, {"pose": state.eef})
         if tf:
-            self.log("/tf", t_ns, {"frames": {"tool": state.eef, **state.objects}})
+            payload: dict = {"frames": {"tool": state.eef, **state.objects}}
+            if links:
+                payload["links"] = links
+            if operator:
+                payload["operator"] = operator
+            self.log("/tf", t_ns, payload)
         self.log("/robot/wrench", t_ns, {"force": state.force, "torque": state.torque,
                                          "contacts": _contact_names(state.contacts)})
+        if tf:
+            self.log("/scene/force", t_ns, {"force": state.force, "eef": state.eef,
+                                            "code": _code_name(code)})
+            self.log("/robot/force", t_ns, {"force": state.force})
         if vibration is not None:
             self.log("/feedback/vibration", t_ns, {"vibration_hz": vibration})
 

@@ -100,6 +100,45 @@ _TRIAL_RESULT = _obj("teleop.TrialResult", "One trial's score (console.TrialResu
                      "trial number and scale label", trial={"type": "integer"},
                      scale={"type": "string"}, result={"type": "object"})
 
+_FOX_COLOR = {"title": "foxglove.Color", "type": "object",
+              "properties": {k: {"type": "number", "minimum": 0, "maximum": 1} for k in "rgba"}}
+_FOX_PRIMITIVE = {"type": "array", "items": {"type": "object", "properties": {
+    "pose": _FOX_POSE, "color": _FOX_COLOR}}}
+_FOX_SCENE_UPDATE = {
+    "title": "foxglove.SceneUpdate", "type": "object",
+    "description": "An update to the entities displayed in a 3D scene",
+    "properties": {
+        "deletions": {"type": "array", "items": {
+            "title": "foxglove.SceneEntityDeletion", "type": "object", "properties": {
+                "timestamp": _TIME, "type": {"type": "integer", "description":
+                                             "0 MATCHING_ID, 1 ALL"},
+                "id": {"type": "string"}}}},
+        "entities": {"type": "array", "items": {
+            "title": "foxglove.SceneEntity", "type": "object", "properties": {
+                "timestamp": _TIME, "frame_id": {"type": "string"}, "id": {"type": "string"},
+                "lifetime": {"title": "duration", "type": "object", "properties": {
+                    "sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
+                "frame_locked": {"type": "boolean"},
+                "metadata": {"type": "array"},
+                **{k: _FOX_PRIMITIVE for k in ("arrows", "cubes", "spheres", "cylinders",
+                                              "lines", "triangles", "texts", "models")}}}}}}
+_FOX_LOG = {
+    "title": "foxglove.Log", "type": "object", "description": "A log message",
+    "properties": {"timestamp": _TIME,
+                   "level": {"type": "integer", "description":
+                             "1 DEBUG, 2 INFO, 3 WARNING, 4 ERROR, 5 FATAL"},
+                   "message": {"type": "string"}, "name": {"type": "string"},
+                   "file": {"type": "string"}, "line": {"type": "integer", "minimum": 0}}}
+_FORCE_LEVEL = _obj("teleop.ForceLevel", "The contact force against the governor's limits "
+                    "(for a force plot with its gate and stop lines): |F| and the largest "
+                    "axis |F_i| (N, in B), the per-axis gate f_threshold_n and the stop "
+                    "f_max_n of the session's profile (N; null when unknown)",
+                    norm=_NUM, max_axis=_NUM, gate_n={"type": ["number", "null"]},
+                    stop_n={"type": ["number", "null"]})
+_MODE_STATE = _obj("teleop.ModeState", "The mode from this time on (for Foxglove's State "
+                   "Transitions panel): its name and its number in console.Mode's order",
+                   mode={"type": "string"}, index={"type": "integer"})
+
 CHANNELS: dict[str, tuple[str, dict]] = {
     "/input/imu": ("teleop.InputSample", _SAMPLE),
     "/input/hands": ("teleop.InputSample", _SAMPLE),
@@ -119,6 +158,11 @@ CHANNELS: dict[str, tuple[str, dict]] = {
     "/operator/truth": ("teleop.OperatorTruth", _TRUTH),
     "/trial/events": ("teleop.TrialEvent", _TRIAL_EVENT),
     "/trial/result": ("teleop.TrialResult", _TRIAL_RESULT),
+    "/scene": ("foxglove.SceneUpdate", _FOX_SCENE_UPDATE),
+    "/scene/force": ("foxglove.SceneUpdate", _FOX_SCENE_UPDATE),
+    "/log": ("foxglove.Log", _FOX_LOG),
+    "/mode/state": ("teleop.ModeState", _MODE_STATE),
+    "/robot/force": ("teleop.ForceLevel", _FORCE_LEVEL),
 }
 """topic -> (schema name, JSON Schema). Channel ids are 1.. in this order.
 
@@ -130,7 +174,19 @@ enums, frozen dataclasses):
   [w, x, y, z]}``; optional ``frame_id`` (default ``"base"``).
 - ``/tf``: ``{"frames": {child: pose}}`` (or the mapping itself) where a pose is a (4, 4)
   transform or ``[x, y, z, qw, qx, qy, qz]`` (``RobotState.objects``), parent ``"base"``
-  unless ``"parent"`` is given.
+  unless ``"parent"`` is given; optional ``"links"``: ``{name: [parent, (4, 4) pose in B]}``
+  (``RobotBackend.frames``), recorded relative to their parents (``tool`` among them
+  replaces the frame of that name); optional ``"operator"``: ``{child: [parent, pose]}``
+  (``Mapper.frames``).
+- ``/scene``: ``{"entities": [...]}`` of ``console.recording.scene.scene_entities``; the
+  writer stamps them and deletes the previous scene first.
+- ``/scene/force``: ``{"force": (3,) N in B, "eef": (4, 4) T_B_TCP, "code": status}``:
+  an arrow at the TCP, green / orange (FORCE_GATED) / red (FORCE_STOP); the writer
+  also derives it from every ``/tf`` tick.
+- ``/log`` (``foxglove.Log``): written by the writer for every ``/trial/events``,
+  ``/safety`` and ``/mode`` message; ``/mode/state``: ``{"mode", "index"}``.
+- ``/robot/force``: ``{"force": (3,) N in B}``; the writer adds the norm and the profile's
+  gate and stop (also derived from every ``/tf`` tick).
 - ``/command/*``: ``{"twist", "gripper", "reanchor"}`` or a ``console.Command``;
   ``/safety``: a ``SafetyStatus`` or its fields; ``/gesture``: a ``GestureReading``.
 - ``/robot/joint_states``: ``{"position", "velocity", "gripper"}``; ``/robot/wrench``:

@@ -122,7 +122,7 @@ def _tick_payloads(item: tuple) -> list[tuple[str, Any]]:
     """A ``Recorder.log_tick`` record -> (topic, packed payload) of each message, in the
     order and with the payloads of ``Recorder._log_tick_by_message``."""
     (_, _, data, shapes, raw_gripper, reanchor, governed_gripper, code, gripper, contacts,
-     vibration, objects) = item
+     vibration, extras) = item
     packed = []
     end = 0
     for shape in shapes:
@@ -134,11 +134,25 @@ def _tick_payloads(item: tuple) -> list[tuple[str, Any]]:
                                   "code": code}),
            ("/robot/joint_states", {"position": q, "velocity": qd, "gripper": gripper}),
            ("/robot/eef", {"pose": eef})]
-    if objects is not None:
-        out.append(("/tf", {"frames": {"tool": eef, **objects}}))
+    if extras is not None:
+        out.append(("/tf", _tf_payload(eef, extras)))
     out.append(("/robot/wrench", {"force": force, "torque": torque, "contacts": contacts}))
+    if extras is not None:
+        out.append(("/scene/force", {"force": force, "eef": eef, "code": code}))
+        out.append(("/robot/force", {"force": force}))
     if vibration is not None:
         out.append(("/feedback/vibration", {"vibration_hz": vibration}))
+    return out
+
+
+def _tf_payload(eef: Any, extras: tuple) -> dict:
+    """A tick's ``/tf`` payload: the tool and the objects, the links, the operator frames."""
+    objects, links, operator = extras
+    out: dict = {"frames": {"tool": eef, **objects}}
+    if links:
+        out["links"] = links
+    if operator:
+        out["operator"] = operator
     return out
 
 
@@ -229,22 +243,155 @@ def _pose_in_frame(t_ns: int, payload: Any) -> dict:
             "pose": {"position": _fox_vec(pos), "orientation": _fox_quat(quat)}}
 
 
+def _relative(a: list, b: list) -> list:
+    """``a⁻¹ b`` of two rigid (4, 4) transforms given as nested lists."""
+    ra = [r[:3] for r in a[:3]]
+    pa = [a[0][3], a[1][3], a[2][3]]
+    d = [b[0][3] - pa[0], b[1][3] - pa[1], b[2][3] - pa[2]]
+    out = []
+    for i in range(3):  # row i of Rᵀ: column i of R
+        col = (ra[0][i], ra[1][i], ra[2][i])
+        out.append([col[0] * b[0][j] + col[1] * b[1][j] + col[2] * b[2][j] for j in range(3)]
+                   + [col[0] * d[0] + col[1] * d[1] + col[2] * d[2]])
+    out.append([0.0, 0.0, 0.0, 1.0])
+    return out
+
+
+def _transform(stamp: dict, parent: str, child: str, pose: Any) -> dict:
+    pos, quat = _pose_parts(pose)
+    return {"timestamp": stamp, "parent_frame_id": parent, "child_frame_id": child,
+            "translation": _fox_vec(pos), "rotation": _fox_quat(quat)}
+
+
 def _frame_transforms(t_ns: int, payload: Any) -> dict:
+    """``/tf``: the arm's links (each relative to its parent; poses given in B), the
+    frames not among them (parent ``base``: the tool, the objects), and the operator's
+    frames with their parents."""
     if isinstance(payload.get("transforms"), list):  # already a foxglove.FrameTransforms
         return payload
     d = _unpack(payload)
     parent = str(d.get("parent", "base"))
-    frames = d.get("frames", {k: v for k, v in d.items() if k != "parent"})
+    frames = d.get("frames", {k: v for k, v in d.items()
+                              if k not in ("parent", "links", "operator")})
+    links = d.get("links") or {}
+    stamp = _stamp(t_ns)
     out = []
+    in_base: dict[str, Any] = {}  # each link's pose in B
+    for name, (link_parent, pose) in links.items():
+        ref = in_base.get(link_parent)
+        out.append(_transform(stamp, str(link_parent), str(name),
+                              pose if ref is None else _relative(ref, pose)))
+        in_base[name] = pose
     for child, pose in frames.items():
-        pos, quat = _pose_parts(pose)
-        out.append({"timestamp": _stamp(t_ns), "parent_frame_id": parent,
-                    "child_frame_id": str(child), "translation": _fox_vec(pos),
-                    "rotation": _fox_quat(quat)})
+        if child not in in_base:
+            out.append(_transform(stamp, parent, str(child), pose))
+    for child, (frame_parent, pose) in (d.get("operator") or {}).items():
+        out.append(_transform(stamp, str(frame_parent), str(child), pose))
     return {"transforms": out}
 
 
-_ADAPTERS = {"/robot/eef": _pose_in_frame, "/tf": _frame_transforms}
+FORCE_ARROW_M_PER_N = 0.005
+"""The ``/scene/force`` arrow's length per newton (70 N: 0.35 m)."""
+FORCE_ARROW_MIN_N = 0.5
+"""Below this the arrow is not drawn (the entity stays, empty)."""
+_FORCE_COLORS = {"FORCE_GATED": (1.0, 0.55, 0.0), "FORCE_STOP": (0.9, 0.1, 0.1)}
+_FORCE_OK = (0.2, 0.8, 0.2)
+
+
+def _force_arrow(t_ns: int, payload: Any) -> dict:
+    """``/scene/force``: the contact force as an arrow from the TCP (entity ``force`` in
+    ``base``), coloured by the governor's code: orange gated, red stopped, else green."""
+    d = _unpack(payload)
+    fx, fy, fz = (float(v) for v in d["force"])
+    eef = d["eef"]
+    n = math.sqrt(fx * fx + fy * fy + fz * fz)
+    arrows = []
+    if n >= FORCE_ARROW_MIN_N and math.isfinite(n):
+        ux, uy, uz = fx / n, fy / n, fz / n
+        w, x, y, z = 1.0 + ux, 0.0, -uz, uy  # the rotation taking +x onto the force
+        if w < 1e-9:
+            w, x, y, z = 0.0, 0.0, 0.0, 1.0
+        q = math.sqrt(w * w + x * x + y * y + z * z)
+        r, g, b = _FORCE_COLORS.get(str(d.get("code", "")), _FORCE_OK)
+        length = n * FORCE_ARROW_M_PER_N
+        arrows.append({
+            "pose": {"position": {"x": float(eef[0][3]), "y": float(eef[1][3]),
+                                  "z": float(eef[2][3])},
+                     "orientation": {"x": x / q, "y": y / q, "z": z / q, "w": w / q}},
+            "shaft_length": 0.8 * length, "shaft_diameter": 0.008,
+            "head_length": 0.2 * length, "head_diameter": 0.02,
+            "color": {"r": r, "g": g, "b": b, "a": 1.0}})
+    stamp = _stamp(t_ns)
+    return {"deletions": [], "entities": [{
+        "timestamp": stamp, "frame_id": "base", "id": "force", "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": False, "metadata": [{"key": "force_n", "value": f"{n:.1f}"}],
+        "arrows": arrows, "cubes": [], "spheres": [], "cylinders": [], "lines": [],
+        "triangles": [], "texts": [], "models": []}]}
+
+
+FORCE_LIMITS: list = [None, None]
+"""The session's gate (``safety.f_threshold_n``) and stop (``safety.f_max_n``), N, read from
+its ``effective_profile`` metadata when the writer starts (None: unknown)."""
+
+
+def _force_level(t_ns: int, payload: Any) -> dict:
+    """``/robot/force``: |F|, the largest axis, the gate and the stop (N)."""
+    fx, fy, fz = (float(v) for v in _unpack(payload)["force"])
+    return {"norm": math.sqrt(fx * fx + fy * fy + fz * fz),
+            "max_axis": max(abs(fx), abs(fy), abs(fz)),
+            "gate_n": FORCE_LIMITS[0], "stop_n": FORCE_LIMITS[1]}
+
+
+def set_force_limits(session: dict) -> None:
+    """``FORCE_LIMITS`` from a ``teleop.session`` record (its ``effective_profile``)."""
+    try:
+        safety = json.loads(session.get("effective_profile", "{}")).get("safety", {})
+        FORCE_LIMITS[:] = [float(safety["f_threshold_n"]), float(safety["f_max_n"])]
+    except (ValueError, KeyError, TypeError, AttributeError):
+        FORCE_LIMITS[:] = [None, None]
+
+
+def _scene_update(t_ns: int, payload: Any) -> dict:
+    """``/scene``: the entities stamped, after deleting the scene sent before."""
+    d = _unpack(payload)
+    stamp = _stamp(t_ns)
+    return {"deletions": [{"timestamp": stamp, "type": 1, "id": ""}],
+            "entities": [{**e, "timestamp": stamp} for e in d.get("entities", [])]}
+
+
+_ADAPTERS = {"/robot/eef": _pose_in_frame, "/tf": _frame_transforms,
+             "/scene": _scene_update, "/scene/force": _force_arrow,
+             "/robot/force": _force_level}
+
+_LEVELS = {"DEBUG": 1, "INFO": 2, "WARNING": 3, "ERROR": 4, "FATAL": 5}
+_EVENT_LEVELS = {"plugin_fault": 4, "stall": 3, "deadline_miss": 3}
+
+
+def log_messages(topic: str, t_ns: int, packed: Any) -> list[bytes]:
+    """The ``foxglove.Log`` messages (JSON) the writer adds to ``/log`` for a message of
+    ``/trial/events``, ``/safety`` or ``/mode`` (none for other topics)."""
+    if topic not in ("/trial/events", "/safety", "/mode"):
+        return []
+    try:
+        d = _unpack(packed)
+        if topic == "/safety":
+            code = str(d.get("code", ""))
+            level = 4 if d.get("latched") else 2 if code == "OK" else 3
+            text = f"{code}: {d.get('message', '')}".rstrip(": ")
+            name = "teleop.safety"
+        elif topic == "/mode":
+            level, name = 2, "teleop.mode"
+            text = f"{d.get('event', '')}: {d.get('from', '')} → {d.get('to', '')}"
+        else:
+            event = str(d.get("event", ""))
+            level, name = _EVENT_LEVELS.get(event, 2), "teleop.events"
+            rest = " ".join(f"{k}={json.dumps(_tojson(v), ensure_ascii=False)}"
+                            for k, v in d.items() if k != "event")
+            text = f"{event} {rest}".strip()
+    except Exception as e:  # noqa: BLE001 - a bad payload must not stop the recording
+        level, name, text = 4, "teleop.recording", f"unreadable {topic} message: {e}"[:300]
+    return [_orjson_dumps({"timestamp": _stamp(t_ns), "level": level, "message": text,
+                           "name": name, "file": "", "line": 0})]
 
 
 _STDLIB_ENCODE = json.JSONEncoder(separators=(",", ":"), allow_nan=False,
@@ -289,7 +436,7 @@ def tick_messages(item: tuple) -> list[tuple[str, bytes]]:
     two to the same bytes).
     """
     (_, t_ns, data, shapes, raw_gripper, reanchor, governed_gripper, code, gripper,
-     contacts, vibration, objects) = item
+     contacts, vibration, extras) = item
     f = memoryview(data).cast("d").tolist()
     if (shapes[4] == (4, 4) and len(shapes[0]) == len(shapes[1]) == len(shapes[2])
             == len(shapes[3]) == len(shapes[5]) == len(shapes[6]) == 1
@@ -298,7 +445,7 @@ def tick_messages(item: tuple) -> list[tuple[str, bytes]]:
         with contextlib.suppress(TypeError):  # orjson refused a string: the general path
             return _usual_tick_messages(t_ns, f, shapes, raw_gripper, reanchor,
                                         governed_gripper, code, gripper, contacts, vibration,
-                                        objects)
+                                        extras)
     return [(topic, encode_message(topic, t_ns, packed))
             for topic, packed in _tick_payloads(item)]
 
@@ -306,7 +453,7 @@ def tick_messages(item: tuple) -> list[tuple[str, bytes]]:
 def _usual_tick_messages(t_ns: int, f: Sequence[float], shapes: tuple, raw_gripper: Any,
                          reanchor: bool, governed_gripper: Any, code: str, gripper: Any,
                          contacts: list[str], vibration: Any,
-                         objects: Any) -> list[tuple[str, bytes]]:
+                         extras: Any) -> list[tuple[str, bytes]]:
     """``tick_messages`` of the usual record, encoded straight from its floats ``f``."""
     n0, n1, nq, nqd = shapes[0][0], shapes[1][0], shapes[2][0], shapes[3][0]
     a = n0 + n1
@@ -328,10 +475,14 @@ def _usual_tick_messages(t_ns: int, f: Sequence[float], shapes: tuple, raw_gripp
             "position": {"x": rows[0][3], "y": rows[1][3], "z": rows[2][3]},
             "orientation": _fox_quat(_quat(rows))}})),
     ]
-    if objects is not None:
-        out.append(("/tf", encode_message("/tf", t_ns, {"frames": {"tool": rows, **objects}})))
+    if extras is not None:
+        out.append(("/tf", encode_message("/tf", t_ns, _tf_payload(rows, extras))))
     out.append(("/robot/wrench", enc({"force": f[d:e], "torque": f[e:e + shapes[6][0]],
                                       "contacts": contacts})))
+    if extras is not None:
+        out.append(("/scene/force", encode_message("/scene/force", t_ns, {
+            "force": f[d:e], "eef": rows, "code": code})))
+        out.append(("/robot/force", encode_message("/robot/force", t_ns, {"force": f[d:e]})))
     if vibration is not None:
         out.append(("/feedback/vibration", enc({"vibration_hz": vibration})))
     return out
@@ -372,9 +523,9 @@ class TickStream:
             while ri < nr and records[ri][0] <= j and records[ri][1] != _EXTRAS:
                 yield from self._record(records[ri])
                 ri += 1
-            objects = None
+            extras = None
             if ri < nr and records[ri][0] == j and records[ri][1] == _EXTRAS:
-                objects = records[ri][2]
+                extras = records[ri][2:]  # objects, links, operator frames
                 ri += 1
             t_ns, raw_gripper, reanchor, governed_gripper, gripper, vibration = (
                 ticks[j:j + _TICK_FIELDS])
@@ -385,7 +536,7 @@ class TickStream:
             t_ns = t_ns if type(t_ns) is int else int(t_ns)
             for topic, msg in tick_messages((
                     "T", t_ns, data, self.shapes, raw_gripper, reanchor, governed_gripper,
-                    self.code, gripper, self.names, vibration, objects)):
+                    self.code, gripper, self.names, vibration, extras)):
                 yield topic, t_ns, msg
         for r in records[ri:]:
             yield from self._record(r)
@@ -401,9 +552,11 @@ class TickStream:
             self.code = r[2]
         elif kind == _INPUT:  # Recorder.log_sample
             yield from _sample_messages(*r[2:])
-        else:  # Recorder.log
+        else:  # Recorder.log (and the /log lines it implies)
             _, topic, t_ns, packed = r
             yield topic, t_ns, encode_message(topic, t_ns, packed)
+            for line in log_messages(topic, t_ns, packed):
+                yield "/log", t_ns, line
 
 
 def _writer_main() -> int:  # pragma: no cover - runs in the writer process (tested e2e)
@@ -449,6 +602,7 @@ def _writer_main() -> int:  # pragma: no cover - runs in the writer process (tes
         if len(cores) >= 2:
             os.sched_setaffinity(0, [c for c in cores if c != loop])
     path, chunk_s = cfg["path"], cfg["chunk_seconds"]
+    set_force_limits(cfg["session"])
     written = pending = 0
     stream = None
     try:

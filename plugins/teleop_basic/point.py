@@ -9,7 +9,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from console import Command, Limits, Option, RobotBackend, RobotState, TaskSetup, exp_so3
+from console import (
+    Command,
+    Limits,
+    Option,
+    RobotBackend,
+    RobotState,
+    Shape,
+    TaskSetup,
+    exp_so3,
+)
 
 
 class PointBackend(RobotBackend):
@@ -107,6 +116,25 @@ class PointBackend(RobotBackend):
         return Limits(np.zeros(0), np.zeros(0), np.zeros(0),
                       np.array(self.opts["workspace_min"], dtype=float),
                       np.array(self.opts["workspace_max"], dtype=float))
+
+    def frames(self, state: RobotState) -> dict[str, tuple[str, np.ndarray]]:
+        """No links: the tool is its own body, straight on ``base``."""
+        return {"tool": ("base", np.asarray(state.eef, dtype=float))}
+
+    def scene(self) -> tuple[Shape, ...]:
+        """The tool (a 30 mm sphere), the workspace box (translucent) and the wall plane."""
+        low = np.asarray(self.opts["workspace_min"], float)
+        high = np.asarray(self.opts["workspace_max"], float)
+        box, wall = np.eye(4), np.eye(4)
+        box[:3, 3] = (low + high) / 2
+        wall[:3, 3] = ((low[0] + high[0]) / 2, (low[1] + high[1]) / 2, self.opts["wall_z"])
+        extent = tuple(float(x) for x in high - low)
+        return (Shape("tool", "tool", "sphere", np.eye(4), (0.03, 0.03, 0.03),
+                      (0.9, 0.6, 0.1, 1.0)),
+                Shape("workspace", "base", "box", box, extent,  # type: ignore[arg-type]
+                      (0.3, 0.5, 0.9, 0.08)),
+                Shape("wall", "base", "box", wall, (extent[0], extent[1], 0.002),
+                      (0.5, 0.5, 0.5, 0.5)))
 
     def capabilities(self) -> frozenset[str]:
         return frozenset({"gripper", "force"})

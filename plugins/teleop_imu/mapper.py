@@ -140,6 +140,7 @@ class CwrMapper(Mapper):
         self._last_sample: Sample | None = None
         self._last_twist: np.ndarray | None = None
         self._last_hand = np.zeros(3)
+        self._psi: float | None = None  # the floating frame's heading in G (rad)
         self._last_bad = False
 
     # ------------------------------------------------------------------ scales
@@ -278,8 +279,8 @@ class CwrMapper(Mapper):
                         gyro = gyro - self.calibration.gyro_bias
                         self._last_twist = frames.imu_twist(quat, gyro, self.calibration.mount)
                         if self.opts["twist_frame"] != "spatial":
-                            _, _, r_f, _ = frames.segment_states(quat, gyro,
-                                                                 self.calibration.mount)
+                            self._psi, _, r_f, _ = frames.segment_states(
+                                quat, gyro, self.calibration.mount)
                             self._last_hand = frames.hand_position(r_f[1], r_f[2])
         if self._last_bad or self._last_twist is None or mode not in MOVING:
             return self._hold()
@@ -308,6 +309,18 @@ class CwrMapper(Mapper):
         out = Command(twist, None, self._reanchor)
         self._reanchor = False
         return out
+
+    def frames(self) -> dict[str, tuple[str, np.ndarray]]:
+        """The floating body frame ``FB_f`` (``imu_FBf``) in the IMUs' world ``G``
+        (``imu_G``, its own tree: the pelvis at its origin, turned by the heading ψ) and the
+        model hand point (``imu_hand``) in ``FB_f`` (skeleton units × ``gain``: m), once a
+        calibrated reading was mapped (a ``twist_frame`` other than ``"spatial"``)."""
+        if self._psi is None:
+            return {}
+        t_gf, t_fh = np.eye(4), np.eye(4)
+        t_gf[:3, :3] = frames.yaw_rotation(self._psi)
+        t_fh[:3, 3] = self.opts["gain"] * self._last_hand
+        return {"imu_FBf": ("imu_G", t_gf), "imu_hand": ("imu_FBf", t_fh)}
 
     def _hold(self) -> Command:
         out = Command(np.zeros(6), None, self._reanchor)

@@ -235,6 +235,19 @@ class IncrementalMapper(Mapper):
                  self.opts["max_angular_speed"])
         return Command(np.concatenate([w, v]), None)
 
+    def frames(self) -> dict[str, tuple[str, np.ndarray]]:
+        """The Leap frame ``L`` (``leap``) in ``B`` (turned by ``R_BL``, placed so the
+        anchor palm ``P_0`` sits at the TCP anchor ``r_0``) and the right palm
+        (``leap_hand``) in ``L`` (m), once a palm was seen."""
+        if self._parsed is None:
+            return {}
+        palm, Q = self._parsed
+        t_bl, t_lh = np.eye(4), np.eye(4)
+        t_bl[:3, :3] = self.R_BL
+        t_bl[:3, 3] = self._r0 - self.R_BL @ self._P0
+        t_lh[:3, :3], t_lh[:3, 3] = Q, palm
+        return {"leap": ("base", t_bl), "leap_hand": ("leap", t_lh)}
+
     def _palm(self, sample: Sample | None) -> tuple[np.ndarray | None, np.ndarray | None]:
         if sample is None or not sample.valid:
             return None, None

@@ -59,9 +59,12 @@ from teleop_mujoco.scene import (
     SCENE,
     TCP_SITE,
     compile_scene,
+    finger_axes,
     home_qpos,
+    link_table,
     scene_path,
     scene_problem,
+    scene_shapes,
 )
 from teleop_mujoco.wrench import environment_wrench
 
@@ -132,13 +135,13 @@ class _ArmBackend(RobotBackend):
         from console import ArmKinematics, IKParams, ik_step
 
         self._ik_step = ik_step
-        self.scene = scene_path(self.opts["scene"])
+        self.scene_file = scene_path(self.opts["scene"])
         try:
-            self.kin = ArmKinematics.from_mjcf(self.scene, ARM_JOINTS, TCP_SITE)
+            self.kin = ArmKinematics.from_mjcf(self.scene_file, ARM_JOINTS, TCP_SITE)
             self._probe = ArmKinematics(self.kin.model, TCP_SITE)
         except (ValueError, RuntimeError) as exc:  # RuntimeError: Pinocchio's MJCF parser
             raise PluginError(f"backend {self.name}: {exc}") from exc
-        self.q_home = home_qpos(self.scene)
+        self.q_home = home_qpos(self.scene_file)
         self.qd_max = np.full(len(ARM_JOINTS), math.pi)
         wmin = np.asarray(self.opts["workspace_min"], float)
         wmax = np.asarray(self.opts["workspace_max"], float)
@@ -154,6 +157,12 @@ class _ArmBackend(RobotBackend):
                                   posture=self.q_home.copy(),
                                   posture_gain=float(self.opts["posture_gain"]))
         self.q_ref = self.q_home.copy()
+        import pinocchio as pin
+
+        self._pin = pin
+        self._links = link_table(pin, self.kin.model, self.scene_file)
+        self._link_data = self.kin.model.createData()
+        self._finger_axes = finger_axes(self.scene_file)
         self._load_physics()
         self._loaded = True
 
@@ -173,6 +182,27 @@ class _ArmBackend(RobotBackend):
         """Joint limits from the MJCF, π rad/s, and the TCP workspace box."""
         self._load()
         return self._limits
+
+    def frames(self, state: RobotState) -> dict[str, tuple[str, np.ndarray]]:
+        """Every body of the arm and gripper at ``state.q`` (Pinocchio forward kinematics
+        on the MJCF's model: shoulder_link ... wrist_3_link, gripper, the fingers slid
+        open to ``state.gripper``) and the tool (``state.eef``) on the gripper."""
+        self._load()
+        q = np.asarray(state.q, dtype=float)
+        if q.shape != (len(ARM_JOINTS),) or not np.all(np.isfinite(q)):
+            return {}
+        model, data = self.kin.model, self._link_data
+        self._pin.framesForwardKinematics(model, data, q)
+        slide = max(OPENING_MAX_M - float(state.gripper), 0.0) / 2  # each finger's travel
+        out: dict[str, tuple[str, np.ndarray]] = {}
+        for fid, name, parent in self._links:
+            pose = data.oMf[fid].homogeneous.copy()
+            axis = self._finger_axes.get(name)
+            if axis is not None:  # compiled open (slide 0): move it along its axis
+                pose[:3, 3] += pose[:3, :3] @ (axis * slide)
+            out[name] = (parent, pose)
+        out["tool"] = ("gripper", np.asarray(state.eef, dtype=float))
+        return out
 
     def jacobian(self, q: np.ndarray) -> np.ndarray | None:
         """TCP Jacobian (6×6, ``[ω, v]`` in ``B``) at ``q``, from the Pinocchio model."""
@@ -239,6 +269,7 @@ class MujocoBackend(_ArmBackend):
 
     def _load_physics(self) -> None:
         self._mj = require("mujoco", "teleop-console[mujoco]")
+        self._shapes: tuple[Any, tuple] | None = None  # (the model, its shapes)
         self._build(None)
         self._scene_objects = tuple(self._bodies)
 
@@ -246,13 +277,15 @@ class MujocoBackend(_ArmBackend):
         """Compile the scene with only ``objects`` of its task objects (None: all of them,
         which must all be there) and make every id, address and view the tick uses."""
         mujoco = self._mj
-        m, lay = compile_scene(mujoco, self.scene, objects)
+        m, lay = compile_scene(mujoco, self.scene_file, objects)
         self.model = m
         self.data = mujoco.MjData(m)
         self._arm_act, self._kv_kp, self._finger_act = lay.arm_act, lay.kv_kp, lay.finger_act
         self._jq = np.arange(len(ARM_JOINTS))  # the layout check puts the arm first
         self._tcp, self._ft, self._gripper_body = lay.tcp, lay.ft, lay.gripper_body
         self._classifier = ContactClassifier(geom_classes(mujoco, m))
+        ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name) for _, name, _ in self._links]
+        self._body_ids = np.array(ids if min(ids, default=-1) >= 0 else [], dtype=np.intp)
         # the task objects in the simulation: free bodies and the mocap fixture
         self._built, self._bodies = lay.built, lay.bodies
         # name, its pose's view into qpos (free bodies) or its mocap id (fixtures)
@@ -279,6 +312,28 @@ class MujocoBackend(_ArmBackend):
         self.m_grip = float(m.body_subtreemass[self._gripper_body])
         self._dt = self._h = m.opt.timestep
         self._substeps = 1
+
+    def frames(self, state: RobotState) -> dict[str, tuple[str, np.ndarray]]:
+        """As ``_ArmBackend.frames``; for the state after the last step (what the engine
+        asks), MuJoCo's own body poses of that step (fingers as measured; ≈5 µs)."""
+        if state is not self._state or not self._body_ids.size:
+            return super().frames(state)
+        d = self.data
+        poses = np.zeros((len(self._body_ids), 4, 4))
+        poses[:, :3, :3] = d.xmat[self._body_ids].reshape(-1, 3, 3)
+        poses[:, :3, 3] = d.xpos[self._body_ids]
+        poses[:, 3, 3] = 1.0
+        out = {name: (parent, pose) for (_, name, parent), pose in zip(
+            self._links, poses, strict=True)}
+        out["tool"] = ("gripper", np.asarray(state.eef, dtype=float))
+        return out
+
+    def scene(self) -> tuple:
+        """The compiled scene's geoms (table, the task's objects, arm and gripper)."""
+        self._load()
+        if self._shapes is None or self._shapes[0] is not self.model:
+            self._shapes = (self.model, scene_shapes(self._mj, self.model))
+        return self._shapes[1]
 
     def capabilities(self) -> frozenset[str]:
         """Arm, physics, gripper and force sensing."""
@@ -482,6 +537,15 @@ class KinematicBackend(_ArmBackend):
 
     name = "kinematic"
     description = "UR5e-class arm kinematics only (Pinocchio; no contacts, forces or objects)"
+
+    def scene(self) -> tuple:
+        """The scene's table and the arm (task objects are not simulated here)."""
+        self._load()
+        if not hasattr(self, "_shapes"):
+            mujoco = require("mujoco", "teleop-console[mujoco]")
+            m, _ = compile_scene(mujoco, self.scene_file, frozenset())
+            self._shapes = scene_shapes(mujoco, m)
+        return self._shapes
 
     def capabilities(self) -> frozenset[str]:
         """Arm and gripper (an ideal one)."""

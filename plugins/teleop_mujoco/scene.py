@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from console import PluginError
+from console import PluginError, Shape, matrix_from_quat
 
 SCENE = Path(__file__).resolve().parent / "assets" / "scene.xml"
 """The bundled MJCF scene (package data)."""
@@ -162,3 +162,77 @@ def _layout(mujoco: Any, m: Any, path: Path, objects: frozenset[str] | None) -> 
             bodies[name] = {"mocap": m.body_mocapid[b]}
     return SceneLayout(arm_act, kv_kp, fingers_q, finger_act, tcp, ft, imu, gripper_body,
                        slice(int(ft_force), int(ft_force) + 9), bodies, built)
+
+
+def finger_axes(path: Path) -> dict[str, np.ndarray]:
+    """Each finger's slide axis in its body frame (MJCF ``<joint type="slide" axis>``),
+    read without MuJoCo."""
+    root = ET.parse(path).getroot()
+    axes = {}
+    for j in root.iter("joint"):
+        if j.get("name") in FINGERS and j.get("type") == "slide":
+            axes[j.get("name", "")] = np.array([float(x) for x in j.get("axis", "0 0 1").split()])
+    return axes
+
+
+def link_table(pin: Any, model: Any, path: Path) -> tuple[tuple[int, str, str], ...]:
+    """(Pinocchio frame id, body name, parent body name) of every body of the arm model
+    (built from the MJCF at ``path``), parents first, the parents from the MJCF's body
+    nesting; the MJCF's ``base`` body is ``B`` itself (at the world origin) and is left
+    out, its children hang from ``"base"``."""
+    parents: dict[str, str] = {}
+
+    def walk(elem: Any, parent: str) -> None:
+        for child in elem.findall("body"):
+            name = child.get("name", "")
+            parents[name] = parent
+            walk(child, name)
+
+    world = ET.parse(path).getroot().find("worldbody")
+    if world is not None:
+        walk(world, "base")
+    out = []
+    for i, f in enumerate(model.frames):
+        if f.type == pin.FrameType.BODY and f.name in parents and f.name != "base":
+            out.append((i, f.name, parents[f.name]))
+    return tuple(out)
+
+
+_KINDS = {0: "box", 2: "sphere", 3: "capsule", 4: "sphere", 5: "cylinder", 6: "box",
+          7: "mesh"}
+"""mjtGeom -> Shape kind (0 plane: a thin box; 4 ellipsoid: a sphere of its extents)."""
+
+
+def scene_shapes(mujoco: Any, m: Any) -> tuple[Shape, ...]:
+    """The compiled model's geoms as ``console.Shape`` values, each in its body's frame:
+    the world's in ``base``, a task object's in the object's frame (its body name), an
+    arm link's in the link's. Sizes from MuJoCo's half-sizes; a mesh's vertices and
+    faces as compiled."""
+    shapes = []
+    for g in range(m.ngeom):
+        kind = _KINDS.get(int(m.geom_type[g]))
+        if kind is None:
+            continue
+        body = int(m.geom_bodyid[g])
+        bname = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, body) or ""
+        frame = "base" if body == 0 or bname == "base" else bname
+        pose = np.eye(4)
+        pose[:3, :3] = matrix_from_quat(m.geom_quat[g])
+        pose[:3, 3] = m.geom_pos[g]
+        s = m.geom_size[g]
+        size = {"box": (2 * s[0], 2 * s[1], 2 * s[2] if m.geom_type[g] else 0.001),
+                "sphere": (2 * s[0], 2 * s[1 if m.geom_type[g] == 4 else 0],
+                           2 * s[2 if m.geom_type[g] == 4 else 0]),
+                "capsule": (2 * s[0], 2 * s[0], 2 * s[1]),
+                "cylinder": (2 * s[0], 2 * s[0], 2 * s[1]), "mesh": (0.0, 0.0, 0.0)}[kind]
+        verts = faces = None
+        if kind == "mesh":
+            k = int(m.geom_dataid[g])
+            v0, nv = int(m.mesh_vertadr[k]), int(m.mesh_vertnum[k])
+            f0, nf = int(m.mesh_faceadr[k]), int(m.mesh_facenum[k])
+            verts, faces = m.mesh_vert[v0:v0 + nv].copy(), m.mesh_face[f0:f0 + nf].copy()
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+        rgba = tuple(float(min(max(c, 0.0), 1.0)) for c in m.geom_rgba[g])
+        shapes.append(Shape(name, frame, kind, pose, tuple(float(x) for x in size),
+                            rgba, verts, faces))  # type: ignore[arg-type]
+    return tuple(shapes)
