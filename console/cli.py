@@ -77,6 +77,7 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--realtime", action="store_true", help="pace at wall-clock rate")
     p.add_argument("--record", metavar="PATH", help="record the session to this MCAP file")
     p.add_argument("--overwrite", action="store_true", help="let --record replace a file")
+    add_foxglove_option(p)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a profile value, e.g. mapper.eps_l=4 (repeatable)")
     p.add_argument("--json", action="store_true", help="print the report as one JSON line")
@@ -92,18 +93,50 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise UsageError(f"--duration must be a finite number of seconds > 0, got "
                          f"{args.duration}")
+    foxglove = foxglove_address(args)
     profile = load_profile(args.profile, overrides=args.set, registry=args.registry)
     with _StopOnSignals() as stopped:
         report = run_headless(profile, seed=args.seed, task=args.task, operator=args.operator,
                               duration_s=args.duration, realtime=args.realtime,
                               record=args.record, registry=args.registry,
-                              overwrite=args.overwrite, stop=stopped.is_set)
+                              overwrite=args.overwrite, stop=stopped.is_set,
+                              foxglove=foxglove)
     if args.json:
         print(json.dumps(report))
     else:
         for key, value in report.items():
             print(f"{key:>22}: {value}")
     return run_exit_code(report, stopped.signum)
+
+
+def add_foxglove_option(p: argparse.ArgumentParser) -> None:
+    """``--foxglove [HOST:PORT]``: stream live through foxglove-sdk's WebSocket server."""
+    p.add_argument("--foxglove", nargs="?", const="", default=None, metavar="HOST:PORT",
+                   help="stream the session live to Foxglove (foxglove-sdk's WebSocket "
+                        "server; default 127.0.0.1:8765; another host only when named, "
+                        "with a warning)")
+
+
+def foxglove_address(args: argparse.Namespace) -> tuple[str, int] | None:
+    """``--foxglove``'s (host, port), None when not given; a non-loopback host is printed
+    as a warning.
+
+    Raises:
+        UsageError: a malformed address.
+    """
+    from console.errors import UsageError
+    from console.recording.live import exposure_warning, parse_address
+
+    if getattr(args, "foxglove", None) is None:
+        return None
+    try:
+        host, port = parse_address(args.foxglove)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    warning = exposure_warning(host, port)
+    if warning:
+        print(f"teleop: {warning}", file=sys.stderr)
+    return host, port
 
 
 def run_exit_code(report: dict, signum: int = 0) -> int:

@@ -495,6 +495,8 @@ class Snapshot:
         events: the newest safety / mode events (text, newest last).
         log: the same events as ``LogLine``s (time, origin), newest last.
         recording: recording path and size in bytes ("" / 0 when not recording).
+        live: the Foxglove live stream: its URL and client count, or why it did not
+            start ("" when not streaming).
         profile: the profile name. keyboard: keyboard driving on.
         workspace: the backend's workspace box (low, high corners in B, m), if any.
     """
@@ -528,6 +530,7 @@ class Snapshot:
     log: tuple[LogLine, ...] = ()
     recording: str = ""
     recording_bytes: int = 0
+    live: str = ""
     profile: str = ""
     keyboard: bool = False
     workspace: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None

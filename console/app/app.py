@@ -162,7 +162,7 @@ class TeleopApp(App[int]):
     def __init__(self, profile: Profile | str | Path | None = None, *,
                  engine: str | EngineHandle = "process", seed: int | None = None,
                  record: str | Path | bool | None = None, viewer: bool = False,
-                 registry: Any = None) -> None:
+                 registry: Any = None, foxglove: tuple[str, int] | None = None) -> None:
         super().__init__()
         self.registry = registry
         self.transport = engine if isinstance(engine, str) else "attached"
@@ -172,6 +172,7 @@ class TeleopApp(App[int]):
         self.seed = seed
         self.record = record
         self.viewer = viewer
+        self.foxglove = foxglove  # (host, port) to stream to Foxglove live, or None
         self.profile: Profile | None = None
         self.profile_source = str(profile) if profile is not None else "default profile"
         self.problems: list[str] = []
@@ -287,6 +288,8 @@ class TeleopApp(App[int]):
             kwargs: dict[str, Any] = {}
             if self.viewer:
                 kwargs["viewer"] = True
+            if self.foxglove:
+                kwargs["foxglove"] = self.foxglove
             handle = start_engine(self.profile, transport=self.transport, seed=self.seed,
                                   record=self.recording_path(), core=self._loop_core, **kwargs)
         except ProfileError as exc:
@@ -637,7 +640,7 @@ class TeleopApp(App[int]):
 def create_app(profile: Profile | str | Path | None = None, *,
                engine: str | EngineHandle = "process", seed: int | None = None,
                record: str | Path | bool | None = None, viewer: bool = False,
-               registry: Any = None) -> TeleopApp:
+               registry: Any = None, foxglove: tuple[str, int] | None = None) -> TeleopApp:
     """The console app, ready to ``run()`` or ``run_test()``.
 
     Args:
@@ -647,6 +650,7 @@ def create_app(profile: Profile | str | Path | None = None, *,
         seed: session seed. record: MCAP path, True for a new file, None for none.
         viewer: ask for MuJoCo's passive viewer.
         registry: the plugin registry (``console.plugins.Registry``) profiles load with.
+        foxglove: (host, port) to stream the session to Foxglove live (None: off).
     """
     return TeleopApp(profile, engine=engine, seed=seed, record=record, viewer=viewer,
-                     registry=registry)
+                     registry=registry, foxglove=foxglove)

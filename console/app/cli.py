@@ -25,6 +25,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--record", action=argparse.BooleanOptionalAction, default=True,
                         help="record the session to MCAP in the user's recordings/ folder "
                              "(default: on)")
+    from console.cli import add_foxglove_option
+
+    add_foxglove_option(parser)
     parser.add_argument("--viewer", action="store_true",
                         help="also open MuJoCo's passive viewer (needs a display)")
     parser.add_argument("--seed", type=int, default=None,
@@ -73,13 +76,15 @@ def _end_after_hangup(app: Any, fd: int) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the dashboard until the operator quits; the exit code."""
     from console.app.app import create_app
+    from console.cli import foxglove_address
 
+    foxglove = foxglove_address(args)
     viewer, note = viewer_request(bool(getattr(args, "viewer", False)))
     if note:
         print(f"teleop console: {note}", file=sys.stderr)
     app = create_app(args.profile, engine="process", seed=args.seed,
                      record=True if args.record else None, viewer=viewer,
-                     registry=getattr(args, "registry", None))
+                     registry=getattr(args, "registry", None), foxglove=foxglove)
     if sys.stdin.isatty():
         threading.Thread(target=_end_after_hangup, args=(app, sys.stdin.fileno()),
                          name="terminal-backstop", daemon=True).start()

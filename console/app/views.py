@@ -466,6 +466,8 @@ class StatusView:
     """Role -> the source's declared display name."""
     rejected: tuple[tuple[str, int], ...] = ()
     """Samples the engine rejected per source role (INVALID_INPUT), roles with any."""
+    live: str = ""
+    """The Foxglove live stream (URL and clients), "" when off."""
 
     @classmethod
     def from_snapshot(cls, snap: Snapshot) -> StatusView:
@@ -476,7 +478,7 @@ class StatusView:
             for s in snap.sources)
         return cls(sources, round(snap.tick_p99_us), snap.deadline_misses, snap.ticks,
                    snap.recording, snap.recording_bytes // 1024 * 1024, snap.source_names,
-                   snap.rejected)
+                   snap.rejected, snap.live)
 
 
 def source_is_bad(s: SourceHealth) -> bool:
@@ -547,6 +549,9 @@ def render_status(view: StatusView, width: int = 50, compact: bool = False) -> T
         text.append(f"  {format_bytes(view.recording_bytes)}", style="bold")
     else:
         text.append("off", style="dim")
+    if view.live:
+        text.append("\nfoxglove ", style="dim")
+        text.append(view.live)
     return text
 
 

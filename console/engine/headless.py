@@ -20,12 +20,14 @@ def run_headless(profile: Profile, *, seed: int | None = None, task: str | None 
                  recorded: Mapping[str, bytes] | None = None,
                  overwrite: bool = False,
                  stop: Callable[[], bool] | None = None,
-                 registry: Registry | None = None) -> dict[str, Any]:
+                 registry: Registry | None = None,
+                 foxglove: tuple[str, int] | None = None) -> dict[str, Any]:
     """Run one trial without a UI and return the report (the ``teleop run --json`` object);
     ``recorded``: the attachments of the recording a replay replays; ``overwrite``: the
     recording may replace an existing file; ``stop``: polled once per tick, True ends the
     trial early (the run then closes as at its end); ``registry``: the plugins (default:
-    the one for ``plugins_dir``, or the profile's)."""
+    the one for ``plugins_dir``, or the profile's); ``foxglove``: (host, port) to stream the
+    run to Foxglove live."""
     if registry is None:
         registry = load_registry(plugins_dir or profile.plugins_dir)
     if task:
@@ -34,7 +36,8 @@ def run_headless(profile: Profile, *, seed: int | None = None, task: str | None 
         profile = profile.with_operator(operator, registry)
     session = Session(profile, seed=seed, record=record, realtime=realtime,
                       registry=registry, recorded=recorded, overwrite=overwrite,
-                      own_process=realtime)  # a real-time run has its process to itself
+                      own_process=realtime,  # a real-time run has its process to itself
+                      foxglove=foxglove)
     try:
         session.open()
         if realtime:

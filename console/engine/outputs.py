@@ -61,6 +61,7 @@ class Outputs:
     peaks: Any
     record_path: Any
     recorder: Any
+    foxglove: Any
     keyboard: bool
     _workspace: Any
     safety_events: dict[str, int]
@@ -136,6 +137,7 @@ class Outputs:
             results=tuple(self.results), events=tuple(self.events), log=self.events.lines(),
             recording=str(self.record_path or ""),
             recording_bytes=int(getattr(self.recorder, "bytes_written", 0) or 0),
+            live=_live_line(self.recorder),
             profile=self.profile.name, keyboard=self.keyboard, workspace=self._workspace,
             f_threshold_n=self.profile.safety.f_threshold_n, f_max_n=self.profile.safety.f_max_n)
 
@@ -165,6 +167,8 @@ class Outputs:
             out["recording"] = str(self.record_path)
             out["recording_dropped"] = int(getattr(self.recorder, "dropped", 0) or 0)
             out["recording_error"] = str(getattr(self.recorder, "error", "") or "")
+        if self.foxglove:
+            out["foxglove"] = _live_line(self.recorder)
         return out
 
     # ------------------------------------------------------------------ recording
@@ -193,12 +197,23 @@ class Outputs:
         meta["attachment_sha256"] = {name: hashlib.sha256(data).hexdigest()
                                      for name, (_, data) in sorted(attachments.items())}
         self.recorder = Recorder(self.record_path, metadata=meta, attachments=attachments,
-                                 overwrite=self.overwrite,
+                                 overwrite=self.overwrite, foxglove=self.foxglove,
                                  loop_core=self._loop_core() if self.realtime else None)
 
     def _log_event(self, kind: str, data: dict) -> None:
         if self.recorder is not None:
             self.recorder.log("/trial/events", self.now_ns, {"event": kind, **data})
+
+
+def _live_line(recorder: Any) -> str:
+    """The live stream as the status panel shows it: where, and how many clients."""
+    live = getattr(recorder, "live", None) or {}
+    if "error" in live:
+        return live["error"]
+    if "url" in live:
+        n = live["clients"]
+        return f"{live['url']}  {n} client{'s' * (n != 1)}"
+    return ""
 
 
 def _vec3(v: Any) -> tuple[float, float, float]:

@@ -54,7 +54,8 @@ def main(argv: list[str]) -> int:
         start = _first_frame(commands, pending)
         sys.path[:] = start["sys_path"]  # the console's plugins import as they do there
         session = Session(start["profile"], seed=start["seed"], record=start["record"],
-                          realtime=True, own_process=True, core=start["core"])
+                          realtime=True, own_process=True, core=start["core"],
+                          foxglove=tuple(start["foxglove"]) if start.get("foxglove") else None)
         _serve(session, next_command, publish, parent_alive, start["viewer"], own_core=True)
     except BaseException as exc:
         text = str(exc) if isinstance(exc, ConsoleError) else "".join(

@@ -115,6 +115,9 @@ class Session(Guarded, Outputs, Loop):
             plugins as ``context.recorded``.
         core: the CPU core a real-time loop takes (None: ``loop_core``'s choice); the
             recording's writer keeps off it.
+        foxglove: (host, port): the recording's writer process also serves every message
+            live through foxglove-sdk's WebSocket server (with no ``record``, streaming
+            only); None: off.
     """
 
     def __init__(self, profile: Profile, *, seed: int | None = None,
@@ -122,8 +125,10 @@ class Session(Guarded, Outputs, Loop):
                  stage_timing: bool = False, plugins_dir: str | Path | None = None,
                  own_process: bool = False, recorded: Mapping[str, bytes] | None = None,
                  core: int | None = None, overwrite: bool = False,
-                 registry: Registry | None = None) -> None:
+                 registry: Registry | None = None,
+                 foxglove: tuple[str, int] | None = None) -> None:
         self.profile = profile
+        self.foxglove = foxglove
         self.registry = registry or load_registry(plugins_dir or profile.plugins_dir)
         self.seed = int(profile.engine["seed"] if seed is None else seed)
         self.period_s = float(profile.engine["period_s"])
@@ -250,7 +255,7 @@ class Session(Guarded, Outputs, Loop):
             tuple(float(x) for x in limits.workspace_max))
         for plugin in [*self.sources.values(), *self.sinks.values()]:
             self._setup(plugin, plugin.open)
-        if self.record_path is not None:
+        if self.record_path is not None or self.foxglove:
             self._open_recording()
         setup = self._setup(self.task, self.task.reset, self._trial_rng())
         self.state = self._setup(backend, backend.home, setup, expect=RobotState)

@@ -305,7 +305,7 @@ class ProcessEngine(EngineHandle):
 
     def __init__(self, profile: Profile, *, seed: int | None = None,
                  record: str | Path | None = None, viewer: bool = False,
-                 core: int | None = None) -> None:
+                 core: int | None = None, foxglove: tuple[str, int] | None = None) -> None:
         if core is None and hasattr(os, "sched_getaffinity"):
             core = loop_core(os.sched_getaffinity(0))
         self._latest: Snapshot | None = None
@@ -330,7 +330,8 @@ class ProcessEngine(EngineHandle):
         self._snapshots = _FrameReader(snapshot_in)
         self._commands.send({"profile": profile, "seed": seed,
                              "record": str(record) if record else None, "viewer": viewer,
-                             "core": core, "sys_path": list(sys.path)})
+                             "core": core, "sys_path": list(sys.path),
+                             "foxglove": list(foxglove) if foxglove else None})
 
     def _drain(self) -> None:
         for kind, item in self._snapshots.items():
@@ -378,7 +379,8 @@ class ProcessEngine(EngineHandle):
 
 def start_engine(profile: Profile, *, transport: str = "process", seed: int | None = None,
                  record: str | Path | None = None, viewer: bool = False,
-                 core: int | None = None) -> EngineHandle:
+                 core: int | None = None,
+                 foxglove: tuple[str, int] | None = None) -> EngineHandle:
     """Start a real-time engine for the UI.
 
     Args:
@@ -387,10 +389,12 @@ def start_engine(profile: Profile, *, transport: str = "process", seed: int | No
         seed: session seed. record: MCAP path (None = no recording).
         viewer: also open the backend's viewer (MuJoCo's passive viewer) in the engine.
         core: the CPU core the loop takes (None: ``loop_core``'s choice).
+        foxglove: (host, port) to stream to Foxglove live (``Session``'s); None: off.
     """
     if transport == "process":
-        return ProcessEngine(profile, seed=seed, record=record, viewer=viewer, core=core)
+        return ProcessEngine(profile, seed=seed, record=record, viewer=viewer, core=core,
+                             foxglove=foxglove)
     if transport == "inline":
         return InlineEngine(Session(profile, seed=seed, record=record, realtime=True,
-                                    core=core), viewer)
+                                    core=core, foxglove=foxglove), viewer)
     raise EngineError(f"unknown engine transport {transport!r}; transports: process, inline")

@@ -102,7 +102,8 @@ class Recorder:
     Args:
         path: the ``.mcap`` file to create: a new file (mode 0600, never through a
             symbolic link) in an existing folder, or in the user data dir
-            (``console.profiles.recordings_dir``), where missing folders are made (0700).
+            (``console.profiles.recordings_dir``), where missing folders are made (0700);
+            None: no file (streaming only, ``foxglove``).
         metadata: the ``teleop.session`` record: ``profile`` (TOML text; its sha256 is
             added), ``profile_name``, ``seed``, ``versions`` (name -> version), ``task``,
             ``operator``, ``attachment_sha256`` (name -> the sha256 of each attachment:
@@ -118,6 +119,9 @@ class Recorder:
             misses no deadline and dropping would lose replay inputs.
         loop_core: the CPU core a real-time loop takes; the writer process keeps off it
             (None: off the last core).
+        foxglove: (host, port) to serve the messages live on through foxglove-sdk's
+            WebSocket server in the writer process (``console.recording.live``); None: no
+            streaming. ``live`` says where it listens and how many clients subscribe.
         overwrite: replace an existing regular file (never a symbolic link).
 
     Raises:
@@ -125,11 +129,12 @@ class Recorder:
             a regular file, its folder is missing, or the writer process cannot start.
     """
 
-    def __init__(self, path: str | os.PathLike, *, metadata: Mapping[str, Any],
+    def __init__(self, path: str | os.PathLike | None, *, metadata: Mapping[str, Any],
                  attachments: Mapping[str, tuple[str, bytes]] | None = None,
                  chunk_seconds: float = 0.5, max_queue: int = 20000,
                  backpressure: bool | None = None, overwrite: bool = False,
-                 loop_core: int | None = None) -> None:
+                 loop_core: int | None = None,
+                 foxglove: tuple[str, int] | None = None) -> None:
         # what the log calls touch every time comes first: adjacent in the instance's values.
         # At most 29 attributes: beyond, CPython 3.11 keeps them in a dict, and every
         # attribute access in the log calls goes through it (a test holds the count).
@@ -152,16 +157,17 @@ class Recorder:
         problem = attachments_problem(attachments or {})
         if problem:
             raise RecordingError(problem)
-        self.path = Path(path)
+        self.path = Path(os.devnull if path is None else path)  # None: streaming only
         atts = {name: (media, bytes(data))
                 for name, (media, data) in (attachments or {}).items()}
         setup = {
             "path": str(self.path), "chunk_seconds": float(chunk_seconds),
             "session": session_metadata(metadata), "attachments": atts,
             "channels": {t: [_TOPIC_IDS[t], CHANNELS[t][0]] for t in CHANNELS},
-            "loop_core": loop_core,
+            "loop_core": loop_core, "foxglove": list(foxglove) if foxglove else None,
         }
-        fd = setup["fd"] = create_file(self.path, overwrite)
+        fd = setup["fd"] = (os.open(os.devnull, os.O_WRONLY | os.O_CLOEXEC) if path is None
+                            else create_file(self.path, overwrite))
         try:
             self._proc = subprocess.Popen(
                 # -P: the working folder stays off sys.path (a console/ there is not ours)
@@ -576,6 +582,18 @@ class Recorder:
         """Bytes on disk in finished chunks (updated at every chunk)."""
         self._read_status()
         return int(self._status.get("bytes", 0))
+
+    @property
+    def live(self) -> dict[str, Any]:
+        """The live stream: ``{"url", "clients"}`` (clients as of the writer's last status,
+        ≤ 0.5 s old, read at hand-overs), ``{"error"}`` when the server did not start, {}
+        without one."""
+        st = self._status
+        if st.get("live_error"):
+            return {"error": st["live_error"]}
+        if st.get("live"):
+            return {"url": st["live"], "clients": int(st.get("clients", 0))}
+        return {}
 
     @property
     def dropped(self) -> int:

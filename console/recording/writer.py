@@ -623,7 +623,18 @@ def _writer_main() -> int:  # pragma: no cover - runs in the writer process (tes
                     sname, "jsonschema", json.dumps(schema).encode())
             chan[topic] = w.register_channel(topic, "json", schema_ids[sname])
         stream.flush()
-        status(bytes=stream.tell(), written=0)
+        live = None
+        live_info: dict[str, Any] = {}
+        if cfg.get("foxglove"):
+            from console.recording.live import LiveServer
+
+            try:
+                live = LiveServer(cfg["foxglove"][0], int(cfg["foxglove"][1]), CHANNELS)
+                live_info = {"live": live.url, "clients": 0}
+            except Exception as e:  # noqa: BLE001 - the recording goes on without it
+                live_info = {"live_error": f"Foxglove server on {cfg['foxglove'][0]}:"
+                                           f"{cfg['foxglove'][1]} did not start: {e}"[:300]}
+        status(bytes=stream.tell(), written=0, **live_info)
         last = time.monotonic()
         end = None
         ticks = TickStream()
@@ -634,19 +645,23 @@ def _writer_main() -> int:  # pragma: no cover - runs in the writer process (tes
                 assert frame is not None and item is not None
                 for topic, t_ns, data in ticks.messages(item[0], item[1], frame[1]):
                     w.add_message(chan[topic], t_ns, data, t_ns)
+                    if live is not None:
+                        live.log(topic, t_ns, data)
                     pending += 1
             elif item is not None and item[0] == "E":
                 end = item
             sync = item is not None and item[0] == "F"  # Recorder.sync: finish the chunk
             now = time.monotonic()
             if end is not None or frames.eof or sync or now - last >= chunk_s:
+                if live is not None:
+                    live_info["clients"] = live.clients
                 if pending:
                     w.flush()
                     written += pending
                     pending = 0
-                    status(bytes=stream.tell(), written=written)
-                elif sync:
-                    status(written=written)
+                    status(bytes=stream.tell(), written=written, **live_info)
+                elif sync or live is not None:
+                    status(written=written, **live_info)
                 last = now
             if end is not None or (frames.eof and item is None):
                 break
@@ -658,6 +673,8 @@ def _writer_main() -> int:  # pragma: no cover - runs in the writer process (tes
         w.add_metadata(END_RECORD, _with_crc({
             "complete": "true" if complete else "false", "reason": reason,
             "messages": str(written), "dropped": str(dropped)}))
+        if live is not None:
+            live.close()
         w.finish()
         stream.flush()
         size = os.fstat(stream.fileno()).st_size
