@@ -14,11 +14,18 @@ and reports the median wall time and tick-thread CPU time per tick of each, the 
 ratios (each block against its neighbours), the writer process's CPU per recorded tick
 over the whole run, messages per tick, and the load average.
 
-Run: ``.venv/bin/python bench/foxglove.py [PROFILE] [TICKS]``.
+``--live``: the same session paced at 500 Hz while streaming (``--foxglove`` on loopback;
+the client in a process of its own): the tick's mean and median with no client, with a client reading everything, and with a
+client that stopped reading (the SDK's per-client backlog drops for it; the loop must not
+notice); target ≤ 2 % beside streaming alone.
+
+Run: ``.venv/bin/python bench/foxglove.py [PROFILE] [TICKS]`` or ``... --live [PROFILE]``.
 """
 
 from __future__ import annotations
 
+import contextlib
+import multiprocessing
 import os
 import shutil
 import statistics
@@ -26,6 +33,9 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 BLOCK = 250
 CONDITIONS = ("off", "plain", "off", "fox")
@@ -124,8 +134,91 @@ def main(profile_name: str = "demo-leap", ticks: int = 20_000) -> dict:
     }
 
 
+def _client(url: str, read: bool, ready: Any, stop: Any) -> None:
+    """A Foxglove client on loopback subscribed to every channel: reading all it gets, or
+    (``read`` False) never reading again after the advertisement."""
+    import asyncio
+    import json
+
+    import websockets
+
+    async def go() -> None:
+        async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"],
+                                      max_size=None) as ws:
+            while True:
+                msg = await ws.recv()
+                if isinstance(msg, str) and json.loads(msg)["op"] == "advertise":
+                    ids = [c["id"] for c in json.loads(msg)["channels"]]
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                        {"id": i, "channelId": c} for i, c in enumerate(ids)]}))
+                    break
+            ready.set()
+            while not stop.is_set():
+                if read:
+                    with contextlib.suppress(asyncio.TimeoutError):
+                        await asyncio.wait_for(ws.recv(), 0.2)
+                else:
+                    await asyncio.sleep(0.05)
+
+    with contextlib.suppress(Exception):  # a stalled client may be disconnected
+        asyncio.run(go())
+
+
+def live(profile_name: str = "demo-leap", blocks: int = 12) -> dict:
+    """Tick cost while streaming live: no client, a client reading, a client that stopped
+    reading (``blocks`` blocks of ``BLOCK`` ticks each, paced at 500 Hz, in turn)."""
+    from console.engine import Session
+    from console.profiles import load_profile
+
+    load0 = os.getloadavg()
+    session = Session(load_profile(profile_name), seed=0, realtime=True)
+    session.foxglove = ("127.0.0.1", 0)
+    session.open()
+    session.start_trial()
+    url = session.recorder.live["url"]
+    out: dict = {"profile": profile_name, "url": url}
+    for cond in ("alone", "reading", "stalled"):
+        ctx = multiprocessing.get_context("spawn")  # its own process: no GIL shared
+        stop, ready = ctx.Event(), ctx.Event()
+        t = None
+        if cond != "alone":
+            t = ctx.Process(target=_client, args=(url, cond == "reading", ready, stop),
+                            daemon=True)
+            t.start()
+            ready.wait(10)
+            time.sleep(0.5)
+        m0 = session.deadline_misses
+        parts = []
+        for _ in range(blocks):  # the ring of tick times holds a block
+            first = session.ticks
+            session.run_realtime(until=lambda first=first: session.ticks - first >= BLOCK)
+            ring = session.tick_ns
+            parts.append(ring[first % len(ring):session.ticks % len(ring)] / 1e3)
+        ticks = np.concatenate(parts)
+        out[f"tick_p50_us_{cond}"] = float(statistics.median(ticks)) if len(ticks) else 0.0
+        out[f"tick_mean_us_{cond}"] = float(ticks.mean()) if len(ticks) else 0.0
+        out[f"misses_{cond}"] = session.deadline_misses - m0
+        out[f"clients_{cond}"] = session.recorder.live.get("clients")
+        stop.set()
+        if t is not None:
+            t.join(5)
+            if t.is_alive():
+                t.kill()
+                t.join()
+    for cond in ("reading", "stalled"):
+        out[f"overhead_{cond}_vs_alone"] = (out[f"tick_mean_us_{cond}"]
+                                            / out["tick_mean_us_alone"] - 1.0)
+    out["dropped"] = session.recorder.dropped
+    session.close()
+    out["load_before"], out["load_after"] = load0, os.getloadavg()
+    return out
+
+
 if __name__ == "__main__":
     args = sys.argv[1:]
-    res = main(args[0] if args else "demo-leap", int(args[1]) if len(args) > 1 else 20_000)
+    if args and args[0] == "--live":
+        res = live(*(args[1:2] or ["demo-leap"]))
+    else:
+        res = main(args[0] if args else "demo-leap", int(args[1]) if len(args) > 1 else 20_000)
     for key, value in res.items():
         print(f"{key:>34}: {value:.4g}" if isinstance(value, float) else f"{key:>34}: {value}")

@@ -9,9 +9,10 @@ best marked ``*`` per ratio) plus per-ratio aggregates.
 
 Trials go through an executor seam (``Executor.run(specs) -> iterator of (spec,
 outcome)``): ``SerialExecutor`` in this process, ``ProcessExecutor`` with ``--jobs J``
-local processes. A trial is a pure function of its ``TrialSpec`` (profile, overrides,
-task, seed, output path) returning a JSON-ready dict, so a cluster executor (Ray: see
-README.md, "Studies on a cluster") only has to ship specs and collect dicts.
+local processes, ``RayExecutor`` with ``--executor ray [--address auto|HOST:PORT]`` on a
+Ray cluster (extra ``teleop-console[ray]``). A trial is a pure function of its
+``TrialSpec`` (profile, overrides, task, seed, output path) returning a JSON-ready dict, so
+an executor only ships specs and collects dicts; every executor gives the same rows.
 """
 
 from __future__ import annotations
@@ -121,6 +122,48 @@ class ProcessExecutor:
                     yield spec, {"error": f"worker failed: {type(exc).__name__}: {exc}"}
 
 
+class RayExecutor:
+    """Each trial a Ray task (one CPU) on the cluster at ``address`` (``"auto"``: the one
+    this machine belongs to; ``HOST:PORT``; None: ``RAY_ADDRESS`` or a local Ray); an
+    already initialised Ray is used as it is. A task whose worker is lost (killed, its
+    node gone) runs once more; its outcome then says so in ``retried``, and a second loss
+    is the trial's error.
+    """
+
+    RETRIES = 1
+
+    def __init__(self, address: str | None = None) -> None:
+        self.address = address
+
+    def run(self, specs: list[TrialSpec]) -> Iterator[tuple[TrialSpec, dict[str, Any]]]:
+        from console.extras import require
+
+        ray = require("ray", "teleop-console[ray]")
+        if not ray.is_initialized():
+            try:
+                ray.init(address=self.address, log_to_driver=False)
+            except (ConnectionError, RuntimeError, ValueError) as exc:
+                raise UsageError(f"--address {self.address or '(local)'}: cannot reach a "
+                                 f"Ray cluster: {exc}") from None
+        # retries are ours (max_retries=0), so the summary knows which trial was retried
+        task = ray.remote(num_cpus=1, max_retries=0)(run_trial)
+        pending = {task.remote(s): (s, 0, "") for s in specs}
+        while pending:
+            [ref], _ = ray.wait(list(pending), num_returns=1)
+            spec, tries, lost = pending.pop(ref)
+            try:
+                outcome = dict(ray.get(ref))
+            except ray.exceptions.RayError as exc:
+                why = f"worker lost: {type(exc).__name__}: {str(exc).splitlines()[0][:160]}"
+                if tries < self.RETRIES:
+                    pending[task.remote(spec)] = (spec, tries + 1, why)
+                    continue
+                outcome = {"error": f"{why} (retried {tries} time{'s' * (tries != 1)})"}
+            if lost:
+                outcome["retried"] = lost
+            yield spec, outcome
+
+
 def parse_grid(text: str) -> list[tuple[str, ...]]:
     """``"a.x=1,2 b.y=3"`` -> every combination as override tuples, in grid order.
 
@@ -179,7 +222,7 @@ def recorded_outcome(path: str | Path) -> dict[str, Any] | None:
 
 ROW_FIELDS = ("ratio", "overrides", "seed", "trial", "success", "touch", "boundary", "time",
               "time_s", "max_force_n", "time_over_threshold_s", "force_stops", "best",
-              "recording", "error")
+              "recording", "error", "retried")
 
 
 def summarise(specs: list[TrialSpec], outcomes: dict[str, dict[str, Any]]) -> dict[str, Any]:
@@ -200,6 +243,7 @@ def summarise(specs: list[TrialSpec], outcomes: dict[str, dict[str, Any]]) -> di
             "time_over_threshold_s": o.get("time_over_threshold_s"),
             "force_stops": o.get("force_stops"), "best": "",
             "recording": o.get("recording", spec.path), "error": o.get("error", ""),
+            "retried": o.get("retried", ""),
         })
     by: dict[str, list[dict]] = {}
     for r in rows:
@@ -232,6 +276,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help='values to sweep, e.g. "mapper.eps_a=5,6 mapper.eps_l=3,4,5,6"')
     parser.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 per grid point")
     parser.add_argument("--jobs", type=int, default=1, help="local worker processes")
+    parser.add_argument("--executor", choices=("local", "ray"), default="local",
+                        help="local: --jobs processes here; ray: a Ray cluster "
+                             "(teleop-console[ray]), one CPU per trial")
+    parser.add_argument("--address", default=None, metavar="auto|HOST:PORT",
+                        help="with --executor ray: the cluster (auto: the one this machine "
+                             "joined with `ray start`; default: RAY_ADDRESS or a local Ray)")
     parser.add_argument("--out", help="output folder (default: study-PROFILE)")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
 
@@ -240,6 +290,9 @@ def run(args: argparse.Namespace, executor: Executor | None = None) -> int:
     """Run (or resume) the study; exit 1 when a trial failed, else 0."""
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
+    kind = getattr(args, "executor", "local")
+    if getattr(args, "address", None) and kind != "ray":
+        raise UsageError("--address needs --executor ray")
     from console.profiles import load_profile
 
     # fail early; the trials (maybe in other processes) load the same plugins_dir
@@ -257,7 +310,8 @@ def run(args: argparse.Namespace, executor: Executor | None = None) -> int:
         else:
             outcomes[s.path] = done
     progress = _Progress(len(specs), len(specs) - len(todo))
-    ex = executor or (ProcessExecutor(args.jobs) if args.jobs > 1 else SerialExecutor())
+    ex = executor or (RayExecutor(getattr(args, "address", None)) if kind == "ray" else
+                      ProcessExecutor(args.jobs) if args.jobs > 1 else SerialExecutor())
     for spec, outcome in ex.run(todo):
         outcomes[spec.path] = outcome
         progress.step(spec, outcome)
@@ -308,7 +362,8 @@ def _table(summary: dict[str, Any]) -> str:
         lines.append(f"{r['ratio'] or '-':<9} {r['seed']:<5} "
                      f"{'-' if r['touch'] is None else r['touch']:<6} {r['boundary'] or '-':<9} "
                      f"{(r['time'] or '-') + r['best']:<9} {succ:<8} {r['overrides']}"
-                     + (f"  ERROR {r['error']}" if r["error"] else ""))
+                     + (f"  ERROR {r['error']}" if r["error"] else "")
+                     + (f"  RETRIED ({r['retried']})" if r.get("retried") else ""))
     lines.append("")
     for a in summary["by_ratio"]:
         rate = "-" if a["success_rate"] is None else f"{a['success_rate']:.0%}"
@@ -339,7 +394,8 @@ class _Progress:
         width = 24
         fill = int(width * self.n / max(self.total, 1))
         what = "ERROR " + outcome["error"][:60] if "error" in outcome else (
-            f"success={outcome.get('success')} time={outcome.get('total_time_s')}")
+            f"success={outcome.get('success')} time={outcome.get('total_time_s')}"
+            + (" (retried: worker lost)" if outcome.get("retried") else ""))
         line = (f"[{'#' * fill}{'.' * (width - fill)}] {self.n}/{self.total} "
                 f"{spec.label} seed {spec.seed}: {what} (eta {eta:.0f} s)")
         print(("\r" + line[:160].ljust(160)) if self.tty else line, file=sys.stderr,

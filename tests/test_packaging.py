@@ -99,7 +99,8 @@ def test_extras_declare_every_first_party_plugin_library():
     assert "ur-rtde" not in core
     assert names(extras["ur"]) == {"ur-rtde", "teleop-console"}  # the simulator's arm: mujoco
     assert "mypy" in names(extras["test"])
-    assert extras["all"] == ["teleop-console[mujoco,leap,imu,ur,plot]"]
+    assert names(extras["foxglove"]) == {"foxglove-sdk"} and names(extras["ray"]) == {"ray"}
+    assert extras["all"] == ["teleop-console[mujoco,leap,imu,ur,plot,foxglove,ray]"]
 
 
 def test_console_ships_py_typed():
