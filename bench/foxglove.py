@@ -15,9 +15,9 @@ ratios (each block against its neighbours), the writer process's CPU per recorde
 over the whole run, messages per tick, and the load average.
 
 ``--live``: the same session paced at 500 Hz while streaming (``--foxglove`` on loopback;
-the client in a process of its own): the tick's mean and median with no client, with a client reading everything, and with a
-client that stopped reading (the SDK's per-client backlog drops for it; the loop must not
-notice); target ≤ 2 % beside streaming alone.
+the client in a process of its own): the tick's mean and median with no client, with a
+client reading everything, and with a client that stopped reading (the SDK's per-client
+backlog drops for it; the loop must not notice); target ≤ 2 % beside streaming alone.
 
 Run: ``.venv/bin/python bench/foxglove.py [PROFILE] [TICKS]`` or ``... --live [PROFILE]``.
 """
