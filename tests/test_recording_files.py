@@ -387,7 +387,7 @@ def test_a_damaged_chunk_length_loses_no_message(tmp_path: Path, delta: int) -> 
     assert length == end - start
     _damage(src, tmp_path / "bad.mcap", start - 8, length + delta)
     rec = open_reader(tmp_path / "bad.mcap")
-    assert rec.counts == {"/trial/events": 250}
+    assert rec.counts == {"/trial/events": 250, "/log": 250}
     assert [m.payload for m in rec.messages()] == [m.payload for m in clean.messages()]
     assert rec.damage == [
         f"byte {start - 9}: chunk length field damaged (says {length + delta} bytes, the "
@@ -404,8 +404,9 @@ def _data_end(src: Path) -> int:
 @pytest.mark.parametrize("delta", [1, -100, 5000])
 def test_a_damaged_chunk_with_a_damaged_length_loses_only_its_messages(
         tmp_path: Path, delta: int) -> None:
-    """A chunk both cut short or lengthened and altered inside: its 50 messages are lost,
-    named in one line over the whole damaged span; the 200 of the chunks after it are kept."""
+    """A chunk both cut short or lengthened and altered inside: its 50 events (and their
+    /log lines) are lost, named in one line over the whole damaged span; the 200 of the
+    chunks after it are kept."""
     import struct
 
     src = _record(tmp_path / "five.mcap", bursts=5)
@@ -414,9 +415,10 @@ def test_a_damaged_chunk_with_a_damaged_length_loses_only_its_messages(
     (length,) = struct.unpack_from("<Q", src.read_bytes(), start - 8)
     _damage(src, tmp_path / "bad.mcap", start - 8, length + delta, flip=start + 100)
     rec = open_reader(tmp_path / "bad.mcap")
-    assert rec.counts == {"/trial/events": 200}
+    assert rec.counts == {"/trial/events": 200, "/log": 200}
     kept = [m.payload for m in clean.messages()]
-    assert [m.payload for m in rec.messages()] == kept[:50] + kept[100:]
+    assert [m.payload for m in rec.messages()] == kept[:100] + kept[200:]  # 100 a chunk:
+    # each event with its /log line
     next_chunk = clean._chunks[2][0] - 9
     spans = [d for d in rec.damage if d.startswith("bytes ")]
     assert len(spans) == 1 and spans[0].startswith(
@@ -437,7 +439,7 @@ def test_a_damaged_message_index_length_loses_no_message(tmp_path: Path) -> None
     (length,) = struct.unpack_from("<Q", data, end + 1)
     _damage(src, tmp_path / "bad.mcap", end + 1, length + 3000)
     rec = open_reader(tmp_path / "bad.mcap")
-    assert rec.counts == {"/trial/events": 250}
+    assert rec.counts == {"/trial/events": 250, "/log": 250}
     assert [m.payload for m in rec.messages()] == [m.payload for m in clean.messages()]
     spans = [d for d in rec.damage if d.startswith("bytes ")]
     assert spans == [f"bytes {end}-{clean._chunks[2][0] - 10}: record (opcode 0x07) "
