@@ -18,7 +18,7 @@ from __future__ import annotations
 import ipaddress
 import json
 import threading
-from typing import Any
+from typing import Any, cast
 
 DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", 8765
 LATCHED = ("/scene",)
@@ -89,7 +89,8 @@ class LiveServer:
                                                            data=json.dumps(schema).encode()))
             for topic, (name, schema) in channels.items()}
         self._server = foxglove.start_server(name="teleop-console", host=host, port=port,
-                                             context=self._ctx, server_listener=self)
+                                             context=self._ctx,
+                                             server_listener=cast(Any, self))
         self.host, self.port = host, int(self._server.port)
 
     @property

@@ -131,7 +131,7 @@ class PointBackend(RobotBackend):
         extent = tuple(float(x) for x in high - low)
         return (Shape("tool", "tool", "sphere", np.eye(4), (0.03, 0.03, 0.03),
                       (0.9, 0.6, 0.1, 1.0)),
-                Shape("workspace", "base", "box", box, extent,  # type: ignore[arg-type]
+                Shape("workspace", "base", "box", box, extent,
                       (0.3, 0.5, 0.9, 0.08)),
                 Shape("wall", "base", "box", wall, (extent[0], extent[1], 0.002),
                       (0.5, 0.5, 0.5, 0.5)))

@@ -316,6 +316,7 @@ class MujocoBackend(_ArmBackend):
     def frames(self, state: RobotState) -> dict[str, tuple[str, np.ndarray]]:
         """As ``_ArmBackend.frames``; for the state after the last step (what the engine
         asks), MuJoCo's own body poses of that step (fingers as measured; ≈5 µs)."""
+        tool = ("gripper", np.asarray(state.eef, dtype=np.float64))
         if state is not self._state or not self._body_ids.size:
             return super().frames(state)
         d = self.data
@@ -325,7 +326,7 @@ class MujocoBackend(_ArmBackend):
         poses[:, 3, 3] = 1.0
         out = {name: (parent, pose) for (_, name, parent), pose in zip(
             self._links, poses, strict=True)}
-        out["tool"] = ("gripper", np.asarray(state.eef, dtype=float))
+        out["tool"] = tool
         return out
 
     def scene(self) -> tuple:

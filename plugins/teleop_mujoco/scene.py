@@ -234,5 +234,5 @@ def scene_shapes(mujoco: Any, m: Any) -> tuple[Shape, ...]:
         name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
         rgba = tuple(float(min(max(c, 0.0), 1.0)) for c in m.geom_rgba[g])
         shapes.append(Shape(name, frame, kind, pose, tuple(float(x) for x in size),
-                            rgba, verts, faces))  # type: ignore[arg-type]
+                            rgba, verts, faces))
     return tuple(shapes)
