@@ -102,7 +102,8 @@ class Recorder:
     Args:
         path: the ``.mcap`` file to create: a new file (mode 0600, never through a
             symbolic link) in an existing folder, or in the user data dir
-            (``console.profiles.recordings_dir``), where missing folders are made (0700).
+            (``console.profiles.recordings_dir``), where missing folders are made (0700);
+            None: no file (streaming only, ``foxglove``).
         metadata: the ``teleop.session`` record: ``profile`` (TOML text; its sha256 is
             added), ``profile_name``, ``seed``, ``versions`` (name -> version), ``task``,
             ``operator``, ``attachment_sha256`` (name -> the sha256 of each attachment:
@@ -118,6 +119,9 @@ class Recorder:
             misses no deadline and dropping would lose replay inputs.
         loop_core: the CPU core a real-time loop takes; the writer process keeps off it
             (None: off the last core).
+        foxglove: (host, port) to serve the messages live on through foxglove-sdk's
+            WebSocket server in the writer process (``console.recording.live``); None: no
+            streaming. ``live`` says where it listens and how many clients subscribe.
         overwrite: replace an existing regular file (never a symbolic link).
 
     Raises:
@@ -125,11 +129,12 @@ class Recorder:
             a regular file, its folder is missing, or the writer process cannot start.
     """
 
-    def __init__(self, path: str | os.PathLike, *, metadata: Mapping[str, Any],
+    def __init__(self, path: str | os.PathLike | None, *, metadata: Mapping[str, Any],
                  attachments: Mapping[str, tuple[str, bytes]] | None = None,
                  chunk_seconds: float = 0.5, max_queue: int = 20000,
                  backpressure: bool | None = None, overwrite: bool = False,
-                 loop_core: int | None = None) -> None:
+                 loop_core: int | None = None,
+                 foxglove: tuple[str, int] | None = None) -> None:
         # what the log calls touch every time comes first: adjacent in the instance's values.
         # At most 29 attributes: beyond, CPython 3.11 keeps them in a dict, and every
         # attribute access in the log calls goes through it (a test holds the count).
@@ -152,16 +157,17 @@ class Recorder:
         problem = attachments_problem(attachments or {})
         if problem:
             raise RecordingError(problem)
-        self.path = Path(path)
+        self.path = Path(os.devnull if path is None else path)  # None: streaming only
         atts = {name: (media, bytes(data))
                 for name, (media, data) in (attachments or {}).items()}
         setup = {
             "path": str(self.path), "chunk_seconds": float(chunk_seconds),
             "session": session_metadata(metadata), "attachments": atts,
             "channels": {t: [_TOPIC_IDS[t], CHANNELS[t][0]] for t in CHANNELS},
-            "loop_core": loop_core,
+            "loop_core": loop_core, "foxglove": list(foxglove) if foxglove else None,
         }
-        fd = setup["fd"] = create_file(self.path, overwrite)
+        fd = setup["fd"] = (os.open(os.devnull, os.O_WRONLY | os.O_CLOEXEC) if path is None
+                            else create_file(self.path, overwrite))
         try:
             self._proc = subprocess.Popen(
                 # -P: the working folder stays off sys.path (a console/ there is not ours)
@@ -283,7 +289,8 @@ class Recorder:
             self._check_time(t_ns)
 
     def log_tick(self, t_ns: int, raw: Command, governed: Command, code: Any,
-                 state: RobotState, vibration: Any = None, tf: bool = False) -> None:
+                 state: RobotState, vibration: Any = None, tf: bool = False,
+                 links: Any = None, operator: Any = None) -> None:
         """Queue the engine's per-tick channels as one record (one call, not five to seven).
 
         The writer process splits it into exactly the messages (same payloads, same
@@ -293,8 +300,11 @@ class Recorder:
         - ``/command/governed``: ``{"twist", "gripper"}`` of ``governed`` and ``code``;
         - ``/robot/joint_states``: ``{"position": q, "velocity": qd, "gripper"}``;
         - ``/robot/eef``: ``{"pose": state.eef}``;
-        - ``/tf`` (when ``tf``): ``{"frames": {"tool": state.eef, **state.objects}}``;
+        - ``/tf`` (when ``tf``): ``{"frames": {"tool": state.eef, **state.objects},
+          "links": links, "operator": operator}`` (the last two when given);
         - ``/robot/wrench``: ``{"force", "torque", "contacts": ["a-b", ...] sorted}``;
+        - ``/scene/force`` and ``/robot/force`` (when ``tf``): ``{"force", "eef", "code"}``,
+          ``{"force"}``;
         - ``/feedback/vibration`` (when ``vibration`` is given): ``{"vibration_hz"}``.
 
         The seven arrays travel as one string of their bytes (C order) when they are
@@ -313,7 +323,9 @@ class Recorder:
             state: the backend's state after the step.
             vibration: the feedback sinks' (3,) frequencies (Hz) as a tuple, or None
                 without sinks.
-            tf: also record ``/tf`` this tick.
+            tf: also record ``/tf``, ``/scene/force`` and ``/robot/force`` this tick.
+            links: with ``tf``, the backend's link frames (``RobotBackend.frames``).
+            operator: with ``tf``, the mapper's operator frames (``Mapper.frames``).
         """
         twist, out, q, qd, eef, force, torque = arrays = (
             raw.twist, governed.twist, state.q, state.qd, state.eef, state.force, state.torque)
@@ -323,10 +335,11 @@ class Recorder:
         except AttributeError:  # not arrays
             f8 = False
         if not f8 or (vibration is not None and type(vibration) is not tuple):
-            self._log_tick_by_message(t_ns, raw, governed, code, state, vibration, tf)
+            self._log_tick_by_message(t_ns, raw, governed, code, state, vibration, tf, links,
+                                      operator)
             return
-        # room for the most a tick logs (7): n itself is needed only on the slow path
-        if self._room < 7 and not self._admit(t_ns, _tick_messages(vibration, tf),
+        # room for the most a tick logs (9): n itself is needed only on the slow path
+        if self._room < 9 and not self._admit(t_ns, _tick_messages(vibration, tf),
                                                "log_tick()"):
             return
         try:
@@ -347,8 +360,9 @@ class Recorder:
                             vibration))
         if tf:
             self._batch.append((len(self._ticks) - _TICK_FIELDS, _EXTRAS,
-                                _pack(state.objects)))
-            self._room -= 1
+                                _pack(state.objects), _pack(links) if links else None,
+                                _pack(operator) if operator else None))
+            self._room -= 3
         self._room -= 5 if vibration is None else 6
         if t_ns >= self._check_t:  # (also: t_ns is a number)
             self._check_time(t_ns)
@@ -370,7 +384,8 @@ class Recorder:
         self._contacts = contacts if type(contacts) is frozenset else None
 
     def _log_tick_by_message(self, t_ns: int, raw: Command, governed: Command, code: Any,
-                             state: RobotState, vibration: Any, tf: bool) -> None:
+                             state: RobotState, vibration: Any, tf: bool, links: Any = None,
+                             operator: Any = None) -> None:
         """``log_tick`` as single ``log`` calls (for arrays that are not float64)."""
         self.log("/command/raw", t_ns, {"twist": raw.twist, "gripper": raw.gripper,
                                         "reanchor": raw.reanchor})
@@ -380,9 +395,18 @@ class Recorder:
                                                "gripper": state.gripper})
         self.log("/robot/eef", t_ns, {"pose": state.eef})
         if tf:
-            self.log("/tf", t_ns, {"frames": {"tool": state.eef, **state.objects}})
+            payload: dict = {"frames": {"tool": state.eef, **state.objects}}
+            if links:
+                payload["links"] = links
+            if operator:
+                payload["operator"] = operator
+            self.log("/tf", t_ns, payload)
         self.log("/robot/wrench", t_ns, {"force": state.force, "torque": state.torque,
                                          "contacts": _contact_names(state.contacts)})
+        if tf:
+            self.log("/scene/force", t_ns, {"force": state.force, "eef": state.eef,
+                                            "code": _code_name(code)})
+            self.log("/robot/force", t_ns, {"force": state.force})
         if vibration is not None:
             self.log("/feedback/vibration", t_ns, {"vibration_hz": vibration})
 
@@ -558,6 +582,18 @@ class Recorder:
         """Bytes on disk in finished chunks (updated at every chunk)."""
         self._read_status()
         return int(self._status.get("bytes", 0))
+
+    @property
+    def live(self) -> dict[str, Any]:
+        """The live stream: ``{"url", "clients"}`` (clients as of the writer's last status,
+        ≤ 0.5 s old, read at hand-overs), ``{"error"}`` when the server did not start, {}
+        without one."""
+        st = self._status
+        if st.get("live_error"):
+            return {"error": st["live_error"]}
+        if st.get("live"):
+            return {"url": st["live"], "clients": int(st.get("clients", 0))}
+        return {}
 
     @property
     def dropped(self) -> int:
