@@ -285,3 +285,22 @@ def test_mujocos_body_poses_and_pinocchios_forward_kinematics_agree() -> None:
         assert computed[name][0] == parent
         tol = 2e-4 if name.endswith("finger") else 1e-9
         assert np.allclose(pose, computed[name][1], atol=tol), name
+
+
+def test_the_force_arrow_is_red_over_the_stop_whatever_code_the_governor_shows(
+        tmp_path: Path) -> None:
+    """An e-stop (a code more severe than FORCE_STOP) with 80 N at the TCP: the arrow is red
+    by the session's own stop (70 N), orange over its gate (40 N)."""
+    import json
+
+    path = tmp_path / "e.mcap"
+    profile = json.dumps({"safety": {"f_threshold_n": 40.0, "f_max_n": 70.0}})
+    rec = Recorder(path, metadata={"effective_profile": profile})
+    hold = Command.hold()
+    for k, force in enumerate(([80.0, 0.0, 0.0], [0.0, 45.0, 0.0], [0.0, 0.0, 10.0])):
+        rec.log_tick(k * 2_000_000, hold, hold, Status.ESTOP, _tick_state(force), None, True)
+    rec.close()
+    colors = [(a["color"]["r"], a["color"]["g"], a["color"]["b"])
+              for m in _messages(path, "/scene/force") for a in m.payload["entities"][0]["arrows"]]
+    assert colors == [(0.9, 0.1, 0.1), (1.0, 0.55, 0.0), (0.2, 0.8, 0.2)]
+

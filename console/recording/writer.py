@@ -298,9 +298,20 @@ _FORCE_COLORS = {"FORCE_GATED": (1.0, 0.55, 0.0), "FORCE_STOP": (0.9, 0.1, 0.1)}
 _FORCE_OK = (0.2, 0.8, 0.2)
 
 
+def _force_color(n: float, code: str) -> tuple[float, float, float]:
+    """Red at the stop, orange at the gate, else green: by the governor's code, or by |F|
+    (N) against the session's ``FORCE_LIMITS`` when it shows a code more severe (ESTOP)."""
+    gate, stop = FORCE_LIMITS
+    if code == "FORCE_STOP" or (stop is not None and n >= stop):
+        return _FORCE_COLORS["FORCE_STOP"]
+    if code == "FORCE_GATED" or (gate is not None and n >= gate):
+        return _FORCE_COLORS["FORCE_GATED"]
+    return _FORCE_OK
+
+
 def _force_arrow(t_ns: int, payload: Any) -> dict:
     """``/scene/force``: the contact force as an arrow from the TCP (entity ``force`` in
-    ``base``), coloured by the governor's code: orange gated, red stopped, else green."""
+    ``base``), coloured by gate and stop (``_force_color``)."""
     d = _unpack(payload)
     fx, fy, fz = (float(v) for v in d["force"])
     eef = d["eef"]
@@ -312,7 +323,7 @@ def _force_arrow(t_ns: int, payload: Any) -> dict:
         if w < 1e-9:
             w, x, y, z = 0.0, 0.0, 0.0, 1.0
         q = math.sqrt(w * w + x * x + y * y + z * z)
-        r, g, b = _FORCE_COLORS.get(str(d.get("code", "")), _FORCE_OK)
+        r, g, b = _force_color(n, str(d.get("code", "")))
         length = n * FORCE_ARROW_M_PER_N
         arrows.append({
             "pose": {"position": {"x": float(eef[0][3]), "y": float(eef[1][3]),
