@@ -304,3 +304,43 @@ def test_the_force_arrow_is_red_over_the_stop_whatever_code_the_governor_shows(
               for m in _messages(path, "/scene/force") for a in m.payload["entities"][0]["arrows"]]
     assert colors == [(0.9, 0.1, 0.1), (1.0, 0.55, 0.0), (0.2, 0.8, 0.2)]
 
+
+
+SLOW_SCENE = '''
+import time
+from teleop_basic.point import PointBackend
+from console import hookimpl
+
+class SlowScene(PointBackend):
+    name = "slow-scene"
+    description = "the point backend; its first scene() takes 0.4 s (a loaded host's)"
+    _slow = True
+
+    def scene(self):
+        if self._slow:
+            self._slow = False
+            time.sleep(0.4)
+        return super().scene()
+
+@hookimpl
+def register_robot_backends(register):
+    register(SlowScene)
+'''
+
+
+def test_a_slow_first_scene_while_the_session_opens_is_no_hang(tmp_path: Path) -> None:
+    """The scene is recorded while the session opens, before any tick: a first ``scene()``
+    past ``plugin_timeout_s`` there latches nothing (a hang is judged in the loop)."""
+    from console.engine import Session
+    from console.profiles import load_profile
+
+    (tmp_path / "slow_scene.py").write_text(SLOW_SCENE)
+    profile = load_profile("demo-point", overrides=['backend.plugin="slow-scene"'],
+                           plugins_dir=tmp_path)
+    session = Session(profile, plugins_dir=tmp_path, realtime=True, record=tmp_path / "s.mcap")
+    session.open()
+    try:
+        assert not session.governor.latched, session.governor.reasons
+    finally:
+        session.close()
+    assert _messages(tmp_path / "s.mcap", "/scene")

@@ -263,7 +263,7 @@ class Session(Guarded, Outputs, Loop):
         self._setup(self.mapper, self.mapper.reset, self.state)
         if self.recorder is not None:
             self._log_mode_state(self.fsm.mode)
-            self._log_scene()
+            self._log_scene(opening=True)
         self._hook("session_started", session=self)
 
     def close(self) -> None:
@@ -675,13 +675,20 @@ class Session(Guarded, Outputs, Loop):
             self.recorder.log("/mode/state", self.now_ns, {"mode": mode.value,
                                                            "index": _MODES.index(mode)})
 
-    def _log_scene(self) -> None:
+    def _log_scene(self, opening: bool = False) -> None:
         """``/scene`` when the backend's shapes or the task's goal areas changed (after a
-        home); a bad shape is one event line and no scene, never a fault."""
+        home); a bad shape is one event line and no scene, never a fault. ``opening``: the
+        session is opening (no tick yet), so the calls are ``_setup``'s, whose time is not
+        judged (a loaded host's slow first ``scene()`` is no hang)."""
         if self.recorder is None or self.state is None:
             return
-        shapes = self._call(self._name(self.backend), self.backend.scene, expect=tuple)
-        view = self._call(self._name(self.task), self.task.view, self.state, expect=TaskView)
+        if opening:
+            shapes = self._setup(self.backend, self.backend.scene, expect=tuple)
+            view = self._setup(self.task, self.task.view, self.state, expect=TaskView)
+        else:
+            shapes = self._call(self._name(self.backend), self.backend.scene, expect=tuple)
+            view = self._call(self._name(self.task), self.task.view, self.state,
+                              expect=TaskView)
         try:
             entities = scene_entities(shapes or (), view.goals if view is not None else {})
         except ValueError as exc:
