@@ -435,7 +435,8 @@ async def test_quit_while_recording_asks_then_closes_the_engine(tmp_path):
 
 @pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two cores")
 async def test_the_console_keeps_its_threads_and_children_off_the_engines_core():
-    last = loop_core(os.sched_getaffinity(0))
+    before = os.sched_getaffinity(0)
+    last = loop_core(before)
     gate = threading.Event()
     early = threading.Thread(target=gate.wait, daemon=True)  # started before the console
     early.start()
@@ -469,6 +470,9 @@ async def test_the_console_keeps_its_threads_and_children_off_the_engines_core()
     finally:
         gate.set()
     assert app.return_code == 0
+    # once it quit, this process's threads have their cores back (a later console in
+    # this process would otherwise start its engine on one core)
+    assert os.sched_getaffinity(0) == before
 
 
 PEER_PLUGIN = '''

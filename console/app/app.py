@@ -193,8 +193,9 @@ class TeleopApp(App[int]):
         self.dashboard = Dashboard(id="dashboard")
         self._niced = False
         self._cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
-        self._loop_core: int | None = None  # the engine loop's core, chosen at its start
         """The console's cores when it started (an engine process is spawned on them)."""
+        self._loop_core: int | None = None  # the engine loop's core, chosen at its start
+        self._moved = False  # this process's threads were moved off the loop's core
         if self.transport == "process":
             # multiprocessing's resource tracker is spawned with our stderr's descriptor;
             # start it now, before Textual replaces stdio (else every spawn fails later).
@@ -321,6 +322,7 @@ class TeleopApp(App[int]):
             if len(self._cores) >= 2 and loop is not None:  # the engine's loop takes it
                 engine = getattr(getattr(handle, "process", None), "pid", None)
                 move_tasks({c for c in self._cores if c != loop}, spare={engine} if engine else ())
+                self._moved = True
 
     def show_problems(self, problems: list[str]) -> None:
         """The profile is invalid: list the problems; nothing runs."""
@@ -621,11 +623,18 @@ class TeleopApp(App[int]):
                 f"read it with: teleop report {path}" for path, duration, trials in self.recordings]
 
     def on_unmount(self) -> None:
-        """Never leave an engine behind."""
+        """Never leave an engine behind; give this process's threads back the cores they
+        had (a console run inside a longer-lived process, a test's, must not keep it off
+        a core)."""
         if self.handle is not None:
             self._note_recording()
             self.handle.close()
             self.handle = None
+        if self._moved:
+            from console.engine.realtime import move_tasks
+
+            move_tasks(set(self._cores))
+            self._moved = False
 
     def on_key(self, event: Key) -> None:
         """While keyboard driving is on, unbound keys go to the engine's keyboard source."""
