@@ -25,6 +25,7 @@ _EXPORTS = {
     "console.plausibility": ("SampleBounds", "check_sample"),
     "console.scales": ("ScaleSpec",),
     "console.profiles": ("load_profile", "user_dir"),
+    "console.recording": ("open_reader",),
     "console.plugins": ("registry",),
     "console.trials": ("ForceStats",),
     "console.ik": ("ArmKinematics", "IKParams", "ik_step"),
