@@ -42,6 +42,8 @@ def fig6(paths: dict, file: Path) -> None:
         ax.set_title(f"{p[0]}:{p[1]}", fontsize=9)
         ax.set_aspect("equal")
         ax.tick_params(labelsize=6)
+    for ax in list(axes.flat)[len(pairs):]:
+        ax.set_visible(False)
     axes.flat[0].legend(fontsize=6)
     fig.suptitle("Fig. 6: EEF path per ε_l:ε_a over the operator's hand path (hand RMS = 1)")
     fig.tight_layout()
@@ -86,12 +88,14 @@ def table_6(t6: dict, file: Path) -> None:
     a.set_xticks(x, [f"{p[0]}:{p[1]}" for p in pairs])
     a.set_ylabel("mean time (s)")
     a.legend(fontsize=7)
-    for off, k, lab in ((-0.3, 1, "touch"), (0.1, 2, "out")):
-        b.bar(x + off, [paper.TABLE_6[p][k] / 4 for p in pairs], 0.2, color="0.5" if k == 1
-              else "0.8", label=f"paper {lab}")
-        key = "touch_violations" if k == 1 else "boundary_violation"
+    touch = [paper.TABLE_6[p][1] / 4 for p in pairs]
+    outs = [paper.TABLE_6[p][2] / 4 for p in pairs]
+    for off, theirs_share, key, lab, col in (
+            (-0.3, touch, "touch_violations", "touch", ("0.5", "C0")),
+            (0.1, outs, "boundary_violation", "out", ("0.8", "C1"))):
+        b.bar(x + off, theirs_share, 0.2, color=col[0], label=f"paper {lab}")
         b.bar(x + off + 0.2, [np.mean([bool(r[key]) for r in t6[p]]) for p in pairs], 0.2,
-              color="C0" if k == 1 else "C1", label=f"ours {lab}")
+              color=col[1], label=f"ours {lab}")
     b.set_xticks(x, [f"{p[0]}:{p[1]}" for p in pairs])
     b.set_ylabel("share of trials")
     b.legend(fontsize=6)

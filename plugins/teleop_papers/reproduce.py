@@ -208,7 +208,7 @@ def tables_4_5(out: Path, budget: dict, pool: ThreadPoolExecutor, original: Path
                "--set", f"mapper.eps_a={ea}", "--record", str(file), "--overwrite")
         return pair, drawing(file, "/robot/eef", seconds)
 
-    paths = {"hand": hand}
+    paths: dict = {"hand": hand}
     rows = []
     for pair, eef in pool.map(replay, PAIRS):
         e = size_shape(eef)
@@ -301,7 +301,9 @@ def section_tables_4_5(rows: list[dict], budget: dict) -> str:
              f"One circle (`teleop run --task circle --record`, seed 0, {budget['laps']} lap(s) "
              f"of 4 s, `kinematic` backend at {budget['period_s'] * 1e3:g} ms), then one "
              "`teleop replay --set mapper.eps_l=… --set mapper.eps_a=…` of it per pair. Ratio "
-             "= EEF path / the operator's true hand path over the drawing. Fig. 6's definitions "
+             "= EEF path / the operator's true hand path over the drawing (the hand eases in and "
+             "out over a quarter lap each end, so one lap is about 7/8 of a turn). Fig. 6's "
+             "definitions "
              "are not in the text; two readings: **extent** — size √(major·minor) of the "
              "principal extents, shape major/minor (verdicts use this one); **rms** — size "
              "2 × RMS radius in the principal plane, shape the ratio of principal SDs.", ""]
@@ -369,13 +371,22 @@ def verdict_table_6(t6: dict) -> list[tuple[str, str, str, str]]:
                     f"{t:.0f} s, {tv:.0%}, {ov:.0%}",
                     f"time matches (±{TIME_TOL:.0%})" if ok else
                     f"time differs (±{TIME_TOL:.0%}): ours {pt / t:.0f}× faster — {SLOW_HUMANS}"))
+    touched = sum(r["touch_violations"] > 0 for rs in t6.values() for r in rs)
+    n = sum(len(rs) for rs in t6.values())
+    paper_touch = sum(v[1] for v in paper.TABLE_6.values())
+    share = touched / n
+    out.append(("Table 6 touch violations, all ratios", f"{paper_touch}/24 trials",
+                f"{touched}/{n} trials",
+                "matches (share within ±0.15)" if abs(share - paper_touch / 24) <= 0.15 else
+                "differs: our operator touches the start and goal areas' edges far less "
+                "often than the paper's novices; the cause is not established"))
     fast = np.nanmean([ours[p][0] for p in paper.TABLE_6 if p[0] == 6]) < \
         np.nanmean([ours[p][0] for p in paper.TABLE_6 if p[0] == 5])
     out.append(("Table 6: time falls as ε_l rises", "6:x faster than 5:x",
                 "6:x faster" if fast else "6:x not faster",
                 "same trend" if fast else "differs"))
     viol = {p: ours[p][1] + ours[p][2] for p in ours}
-    worst = max(viol, key=viol.get)
+    worst = max(viol, key=lambda p: viol[p])
     out.append(("Table 6: 6:6 the most violations", "6:6 (4/4 touch, 2/4 out)",
                 f"{_ratio(worst)} ({viol[worst]:.2f} per trial)",
                 "same trend" if worst == (6, 6) else "differs"))
@@ -420,7 +431,10 @@ def verdict_fig_11(reports: list[dict]) -> list[tuple[str, str, str, str]]:
         ok = abs(om - m) <= sd
         text = "not reached" if math.isnan(om) else f"{om:.1f} ± {osd:.1f} s"
         out.append((f"Fig. 11 {k} phase", f"{m:.1f} ± {sd:.1f} s", text,
-                    "matches (within the paper's ± 1 SD)" if ok else f"differs: {SLOW_HUMANS}"))
+                    "matches (within the paper's ± 1 SD)" if ok else
+                    f"differs: {SLOW_HUMANS}" if not math.isnan(om) else
+                    "differs: no peg inserted within the trial's time limit (the compliant "
+                    "hole search did not find the hole)"))
     longest = max(ours, key=lambda k: -1.0 if math.isnan(ours[k][0]) else ours[k][0])
     inserted = sum(r.get("success") is True for r in reports)
     why = ("differs: our operator finds and grips the peg at once (no visual search); the "
