@@ -75,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"teleop reproduce: --out {out}: {exc.strerror}", file=sys.stderr)
         return 2
     budget, t0 = (QUICK if args.quick else FULL), time.monotonic()
+    RERUNS.clear()
     imu, leap = args.study in ("imu-cwr", "all"), args.study in ("leap", "all")
     sections: list[str] = []
     summary: list[tuple[str, str, str, str]] = []
@@ -109,7 +110,9 @@ def run(args: argparse.Namespace) -> int:
             f"{args.jobs}`: {time.monotonic() - t0:.0f} s wall, load {load:.1f} on "
             f"{os.cpu_count()} cores. Simulated operators (`imu-sim`, `leap-sim`), headless, "
             "seeded. Pairs are ε_l:ε_a, linear first, as the papers print them. "
-            f"{'Quick: ' + QUICK_CUTS if args.quick else 'Full budget.'}", "",
+            f"{'Quick: ' + QUICK_CUTS if args.quick else 'Full budget.'} "
+            f"{len(RERUNS)} run(s) rerun once after a plugin timeout latched on the loaded "
+            "host.", "",
             "| figure | paper | ours | verdict |", "|---|---|---|---|",
             *[f"| {a} | {b} | {c} | {d} |" for a, b, c, d in summary], ""]
     (out / "REPORT.md").write_text("\n".join(head + sections) + "\n", encoding="utf-8")
@@ -117,19 +120,43 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+RERUNS: list[str] = []
+"""The trials of this run rerun once because a plugin timeout latched (a loaded host)."""
+
+
 def teleop(*argv: str) -> dict:
     """One ``teleop`` child process with ``--json``; its report (the last JSON line).
+
+    A run whose report latched a PLUGIN_FAULT (a plugin call over ``plugin_timeout_s``:
+    on a loaded host the first ``scene()`` can take 0.35 s) is run once more and named in
+    ``RERUNS``; the second report stands.
 
     Raises:
         ConsoleError: the child printed no report (its last stderr line says why).
     """
     cmd = [sys.executable, "-m", "console.cli", *argv, "--json"]
+    report = _child(cmd, argv)
+    if any("PLUGIN_FAULT" in str(x) for x in report.get("latched", [])):
+        RERUNS.append(" ".join(argv))
+        report = _child(cmd, argv)
+    return report
+
+
+def _child(cmd: list[str], argv: tuple[str, ...]) -> dict:
     done = subprocess.run(cmd, capture_output=True, text=True, check=False)
     for line in reversed(done.stdout.splitlines()):
         if line.startswith("{"):
-            return json.loads(line)
+            return dict(json.loads(line))
     why = (done.stderr.strip().splitlines() or ["no output"])[-1]
     raise ConsoleError(f"teleop {' '.join(argv[:3])}… exited {done.returncode}: {why}")
+
+
+def clean(report: dict, what: str) -> dict:
+    """``report``, or ConsoleError when its run latched (``what`` names the run)."""
+    if report.get("latched"):
+        raise ConsoleError(f"{what}: latched {report['latched']}; its path is not the "
+                           "scheme's")
+    return report
 
 
 # --- Tables 4–5 -------------------------------------------------------------------------
@@ -183,13 +210,14 @@ def record_circle(out: Path, budget: dict) -> Path:
     data.mkdir(exist_ok=True)
     original = data / "circle.mcap"
     laps = budget["laps"]
-    teleop("run", "--headless", "--profile", "demo-imu", "--task", "circle", "--seed", "0",
+    clean(teleop("run", "--headless", "--profile", "demo-imu", "--task", "circle", "--seed", "0",
            "--record", str(original), "--overwrite",
            "--duration", f"{6.0 + CIRCLE_PERIOD_S * laps}",
            "--set", 'backend.plugin="kinematic"', "--set", 'input.arm.behaviour="circle"',
            "--set", f"input.arm.circle_laps={laps}",
            "--set", f"input.arm.circle_period_s={CIRCLE_PERIOD_S}",
-           "--set", f"engine.period_s={budget['period_s']}", "--set", "input.arm.prelude_s=2.0")
+           "--set", f"engine.period_s={budget['period_s']}", "--set", "input.arm.prelude_s=2.0"),
+          f"{original} (the recorded circle)")
     return original
 
 
@@ -204,8 +232,9 @@ def tables_4_5(out: Path, budget: dict, pool: ThreadPoolExecutor, original: Path
     def replay(pair: tuple[int, int]) -> tuple[tuple[int, int], np.ndarray]:
         el, ea = pair
         file = out / "data" / f"circle-{el}-{ea}.mcap"
-        teleop("replay", str(original), "--set", f"mapper.eps_l={el}",
-               "--set", f"mapper.eps_a={ea}", "--record", str(file), "--overwrite")
+        clean(teleop("replay", str(original), "--set", f"mapper.eps_l={el}",
+                     "--set", f"mapper.eps_a={ea}", "--record", str(file), "--overwrite"),
+              f"{file} (the replay at {el}:{ea})")
         return pair, drawing(file, "/robot/eef", seconds)
 
     paths: dict = {"hand": hand}
