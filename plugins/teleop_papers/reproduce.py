@@ -120,6 +120,12 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+HANG_S = 2.0
+"""``safety.plugin_timeout_s`` of every study run (s). The runs are headless and as fast as
+they can (no wall clock in the loop), so a plugin call's wall time says nothing about the
+scheme; at the default 0.25 s floor, 2–3 runs at once on 2 cores latched PLUGIN_FAULT on
+the backend's first ``scene()`` (261–356 ms) in 2 of 3 ``all --quick`` runs."""
+
 RERUNS: list[str] = []
 """The trials of this run rerun once because a plugin timeout latched (a loaded host)."""
 
@@ -134,12 +140,18 @@ def teleop(*argv: str) -> dict:
     Raises:
         ConsoleError: the child printed no report (its last stderr line says why).
     """
-    cmd = [sys.executable, "-m", "console.cli", *argv, "--json"]
+    cmd = [sys.executable, "-m", "console.cli", *argv,
+           "--set", f"safety.plugin_timeout_s={HANG_S}", "--json"]
     report = _child(cmd, argv)
-    if any("PLUGIN_FAULT" in str(x) for x in report.get("latched", [])):
+    if "PLUGIN_FAULT" in latched(report):
         RERUNS.append(" ".join(argv))
         report = _child(cmd, argv)
     return report
+
+
+def latched(report: dict) -> list[str]:
+    """The latched faults of a ``teleop run`` or ``teleop replay`` report."""
+    return list(report.get("latched") or (report.get("replay") or {}).get("latched") or [])
 
 
 def _child(cmd: list[str], argv: tuple[str, ...]) -> dict:
@@ -153,9 +165,9 @@ def _child(cmd: list[str], argv: tuple[str, ...]) -> dict:
 
 def clean(report: dict, what: str) -> dict:
     """``report``, or ConsoleError when its run latched (``what`` names the run)."""
-    if report.get("latched"):
-        raise ConsoleError(f"{what}: latched {report['latched']}; its path is not the "
-                           "scheme's")
+    if latched(report):
+        raise ConsoleError(f"{what}: latched {', '.join(latched(report))}; its path is not "
+                           "the scheme's")
     return report
 
 
