@@ -123,8 +123,9 @@ def run(args: argparse.Namespace) -> int:
 HANG_S = 2.0
 """``safety.plugin_timeout_s`` of every study run (s). The runs are headless and as fast as
 they can (no wall clock in the loop), so a plugin call's wall time says nothing about the
-scheme; at the default 0.25 s floor, 2–3 runs at once on 2 cores latched PLUGIN_FAULT on
-the backend's first ``scene()`` (261–356 ms) in 2 of 3 ``all --quick`` runs."""
+scheme; at the default 0.25 s floor, 2–3 runs at once on 2 cores latched PLUGIN_FAULT in 2
+of 3 ``all --quick`` runs (then on the backend's first ``scene()``, 261–356 ms, since made an
+open-time call; a loaded host's other long calls remain)."""
 
 RERUNS: list[str] = []
 """The trials of this run rerun once because a plugin timeout latched (a loaded host)."""
@@ -133,8 +134,8 @@ RERUNS: list[str] = []
 def teleop(*argv: str) -> dict:
     """One ``teleop`` child process with ``--json``; its report (the last JSON line).
 
-    A run whose report latched a PLUGIN_FAULT (a plugin call over ``plugin_timeout_s``:
-    on a loaded host the first ``scene()`` can take 0.35 s) is run once more and named in
+    A run whose report latched a PLUGIN_FAULT (a plugin call over ``plugin_timeout_s`` on
+    a loaded host) is run once more and named in
     ``RERUNS``; the second report stands.
 
     Raises:
