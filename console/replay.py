@@ -263,16 +263,22 @@ def replay_plan(file: str | Path, *, profile: str | None = None,
         if m.payload.get("event") == "trial_stop":
             stop_ns = m.log_time_ns
     period = float(prof.engine["period_s"])
+    recorded_ticks = rec.log_times("/command/raw")
+    # the first tick's time: 0 for a simulated run; a real-time run's ticks are on the
+    # monotonic clock, and a replay ticking from 0 would first spin through that many
+    # seconds of ticks before any recorded sample fell due
+    origin = recorded_ticks[0] if recorded_ticks else 0
     duration = None
     if s.get("duration_s"):
         duration = float(s["duration_s"])
     elif stop_ns is not None:
-        duration = stop_ns / 1e9 + period  # the recorded trial's last tick, inclusive
-    ticks = rec.log_times("/command/raw") if commands else []
+        duration = (stop_ns - origin) / 1e9 + period  # the trial's last tick, inclusive
+    ticks = recorded_ticks if commands else []
     if commands and not ticks:
         raise RecordingError(f"{file}: operator commands but no engine ticks recorded "
                              "(/command/raw); nothing to replay them against")
-    return {"profile": prof, "seed": seed, "duration_s": duration, "original": original,
+    return {"profile": prof, "seed": seed, "duration_s": duration, "origin_ns": origin,
+            "original": original,
             "originals": results, "recording": rec, "roles": mapping,
             "commands": commands, "ticks": ticks,
             "recorded": {name: data for name, (_, data) in rec.attachments.items()}}
@@ -504,7 +510,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         replays = [run_headless(plan["profile"], seed=plan["seed"],
                                 duration_s=plan["duration_s"], record=out,
-                                recorded=plan["recorded"], overwrite=overwrite)]
+                                recorded=plan["recorded"], overwrite=overwrite,
+                                origin_ns=plan["origin_ns"])]
         originals = [plan["original"]]
     trials = []
     for i in range(max(len(originals), len(replays))):

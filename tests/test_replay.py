@@ -316,3 +316,17 @@ def test_a_replay_source_reads_the_file_its_validate_found(tmp_path: Path,
     os.mkfifo(tmp_path / "fifo.mcap")
     assert ReplaySource.validate({**options, "file": "~/fifo.mcap"}) == [
         "file: '~/fifo.mcap': a FIFO, not a recording"]
+
+
+def test_a_real_time_run_replays_from_its_first_tick(tmp_path: Path, capsys) -> None:
+    """A `teleop run --realtime` recording's ticks are on the monotonic clock (hours into
+    the machine's uptime): the replay starts at its first tick, ends where it ended, and
+    the scripted trial succeeds again, in about its own number of ticks (the live ticks
+    had jitter, so not bit for bit)."""
+    src = tmp_path / "rt.mcap"
+    original = run_headless(load_profile("demo-point"), realtime=True, record=src)
+    assert original["success"] and open_reader(src).log_times("/command/raw")[0] > 10**9
+    replayed = _replay(src, tmp_path / "again.mcap", capsys=capsys)["replay"]
+    assert replayed["success"], replayed
+    assert abs(replayed["ticks"] - original["ticks"]) <= 0.05 * original["ticks"], (
+        replayed["ticks"], original["ticks"])

@@ -21,13 +21,14 @@ def run_headless(profile: Profile, *, seed: int | None = None, task: str | None 
                  overwrite: bool = False,
                  stop: Callable[[], bool] | None = None,
                  registry: Registry | None = None,
-                 foxglove: tuple[str, int] | None = None) -> dict[str, Any]:
+                 foxglove: tuple[str, int] | None = None,
+                 origin_ns: int = 0) -> dict[str, Any]:
     """Run one trial without a UI and return the report (the ``teleop run --json`` object);
     ``recorded``: the attachments of the recording a replay replays; ``overwrite``: the
     recording may replace an existing file; ``stop``: polled once per tick, True ends the
     trial early (the run then closes as at its end); ``registry``: the plugins (default:
     the one for ``plugins_dir``, or the profile's); ``foxglove``: (host, port) to stream the
-    run to Foxglove live."""
+    run to Foxglove live; ``origin_ns``: the first simulated tick's engine time (ns)."""
     if registry is None:
         registry = load_registry(plugins_dir or profile.plugins_dir)
     if task:
@@ -43,7 +44,7 @@ def run_headless(profile: Profile, *, seed: int | None = None, task: str | None 
         if realtime:
             session.claim_loop_thread()
         t0 = time.perf_counter()  # the trial's wall time: loading the scene is not ticking
-        session.run(duration_s=duration_s, stop=stop)
+        session.run(duration_s=duration_s, stop=stop, origin_ns=origin_ns)
         wall_s = time.perf_counter() - t0
     finally:
         session.close()

@@ -792,12 +792,14 @@ class Session(Guarded, Outputs, Loop):
     # ------------------------------------------------------------------ loops
 
     def run(self, *, duration_s: float | None = None,
-            stop: Callable[[], bool] | None = None) -> None:
+            stop: Callable[[], bool] | None = None, origin_ns: int = 0) -> None:
         """Run one trial to its end: task done, ``duration_s`` or ``max_trial_s`` (real
         time: wall seconds; else simulated), ``stop()`` (polled once per tick), or a latched
         PLUGIN_FAULT or ROBOT_FAULT once the robot has stopped. Real time: the loop runs in a
         thread of its own (``run_watched``), and this returns at most ``EXIT_GRACE_S`` after
-        the watchdog latched even when the hung call never returns."""
+        the watchdog latched even when the hung call never returns. Simulated: the first
+        tick is at engine time ``origin_ns`` (a replay of a real-time recording: its first
+        tick's time)."""
         limit_s = duration_s if duration_s is not None else self.profile.engine["max_trial_s"]
         limit_ticks = max(1, int(round(limit_s / self.period_s)))
         self.start_trial()
@@ -810,7 +812,7 @@ class Session(Guarded, Outputs, Loop):
             try:
                 while not self.task_done and self.ticks < limit_ticks and not (
                         stop and stop()) and not self._fault_stopped():
-                    self.tick(self.ticks * self.period_ns)
+                    self.tick(origin_ns + self.ticks * self.period_ns)
             finally:
                 self.watchdog.disarm()
         self.stop_trial()
