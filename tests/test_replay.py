@@ -202,6 +202,23 @@ def test_plan_errors_are_clear(tmp_path: Path) -> None:
     assert compare(None, {})["same"] is False
 
 
+def serve_script(session: Session, script: dict) -> None:
+    """Run ``session`` as the console's engine does, giving ``script[k]`` (an operator
+    command) after tick ``k``, once each."""
+    from console.engine.transport import _serve
+
+    given: set[int] = set()
+
+    def commands():
+        k = session.ticks
+        if k in given or k not in script:
+            return None
+        given.add(k)
+        return script[k]
+
+    _serve(session, commands, lambda snap: None, lambda: True)
+
+
 def test_replay_of_a_console_session_reproduces_each_trial(tmp_path: Path, capsys) -> None:
     """A console session as the console's engine runs it (real-time ticks with their
     jitter, keyboard driving before the first trial, a trial its task ends, a scale set, a
@@ -209,7 +226,6 @@ def test_replay_of_a_console_session_reproduces_each_trial(tmp_path: Path, capsy
     ticks with its operator's commands: every trial's result is reproduced; another scale
     changes them."""
     from console.engine import OperatorCommand, Session
-    from console.engine.transport import _serve
 
     src = tmp_path / "console.mcap"
     script = {20: OperatorCommand("keyboard", True), 30: OperatorCommand("key", "up"),
@@ -220,16 +236,7 @@ def test_replay_of_a_console_session_reproduces_each_trial(tmp_path: Path, capsy
               1450: OperatorCommand("recover"), 1700: OperatorCommand("trial"),
               1800: OperatorCommand("quit")}
     session = Session(load_profile("demo-point"), seed=3, record=src, realtime=True)
-    given: set[int] = set()
-
-    def commands() -> OperatorCommand | None:
-        k = session.ticks
-        if k in given or k not in script:
-            return None
-        given.add(k)
-        return script[k]
-
-    _serve(session, commands, lambda snap: None, lambda: True)
+    serve_script(session, script)
     originals = open_reader(src).results()
     assert [(r["scale"], r["success"]) for r in originals] == [("1", True), ("0.5", False)]
     same = _replay(src, tmp_path / "same.mcap", capsys=capsys)

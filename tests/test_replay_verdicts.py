@@ -47,21 +47,11 @@ def test_a_set_that_changes_only_the_force_stops_is_not_identical(tmp_path, caps
 def _console_session(path: Path) -> None:
     """A console's engine on demo-point: the operator sets the scale to 0.5, then runs a
     trial the task ends."""
-    from console.engine.transport import _serve
+    from test_replay import serve_script
 
     script = {20: OperatorCommand("set_scale", ("scale", 0.5)), 40: OperatorCommand("trial"),
               1400: OperatorCommand("quit")}
-    session = Session(load_profile("demo-point"), seed=3, record=path, realtime=True)
-    given: set[int] = set()
-
-    def commands() -> OperatorCommand | None:
-        k = session.ticks
-        if k in given or k not in script:
-            return None
-        given.add(k)
-        return script[k]
-
-    _serve(session, commands, lambda snap: None, lambda: True)
+    serve_script(Session(load_profile("demo-point"), seed=3, record=path, realtime=True), script)
 
 
 def test_a_set_scale_holds_over_the_recorded_key_presses_unless_kept(tmp_path, capsys):
